@@ -1,0 +1,117 @@
+"""Typed, checked configuration sections of a spec, shared by DSL, backends and trainer.
+
+``rewardspec.load(path)`` returns a :class:`Spec` whose sections are these
+dataclasses.  Backends read ``control``, ``init``, ``terrain`` and
+``randomization``; the trainer reads ``commands`` and the compiled reward and
+termination functions.  All values are plain Python numbers/tuples (no arrays),
+so a Spec is cheap to copy, hash and print.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from rewardspec.state import JOINT_NAMES
+
+
+@dataclass(frozen=True)
+class Control:
+    """PD control: ``tau = kp * (action_scale * a + q_default - q) - kd * qd``, clipped."""
+
+    sim_dt: float = 0.005  # physics step (s)
+    decimation: int = 4  # physics steps per policy step
+    kp: float = 20.0  # N*m/rad, all joints
+    kd: float = 0.5  # N*m*s/rad, all joints
+    action_scale: float = 0.25  # rad per unit action
+    clip_actions: float = 100.0  # |a| clipped before scaling
+    torque_limit: float = 33.5  # N*m, A1 motors (URDF effort limit)
+
+    @property
+    def dt(self) -> float:
+        """Policy step (s)."""
+        return self.sim_dt * self.decimation
+
+
+@dataclass(frozen=True)
+class Init:
+    """Initial state of every env at reset (before noise)."""
+
+    base_quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    base_pos: tuple[float, float, float | None] = (0.0, 0.0, None)  # z None: stand the lowest foot on the ground
+    joints: dict[str, float] = field(default_factory=dict)  # joint name -> rad, complete
+    dof_pos_noise: float = 0.0  # uniform +-, rad, per joint
+    base_pos_noise: float = 0.0  # uniform +-, m, on x and y
+    base_yaw_noise: float = 0.0  # uniform +-, rad, about world z
+    base_vel_noise: float = 0.0  # uniform +-, m/s and rad/s, per component
+
+    @property
+    def default_dof_pos(self) -> tuple[float, ...]:
+        """Joint table in canonical order (:data:`rewardspec.state.JOINT_NAMES`)."""
+        return tuple(float(self.joints[j]) for j in JOINT_NAMES)
+
+
+@dataclass(frozen=True)
+class Command:
+    """One command, sampled uniformly in ``range`` per env, resampled every ``resample_s``."""
+
+    name: str
+    range: tuple[float, float]
+    resample_s: float = 10.0
+
+
+@dataclass(frozen=True)
+class Terrain:
+    """``plane`` or ``pit_stairs`` (a square pit of ``num_levels`` stair levels)."""
+
+    type: str = "plane"
+    num_levels: int = 10  # pit_stairs: stair levels out of the pit
+    step_height: float = 0.15  # m, height_interval between successive levels
+    step_width: float = 0.4  # m, tread depth of each level
+    pit_size: float = 2.0  # m, side of the flat pit floor
+    friction: float = 1.0  # nominal ground friction (randomisation scales it)
+    curriculum: bool = True  # promote/demote terrain_level by progress (legged_gym)
+    max_init_level: int = 0  # initial levels drawn in [0, max_init_level]
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Ranges of RMA's environment factors, drawn per env at reset (see ``state.ENV_FACTOR_NAMES``)."""
+
+    friction: tuple[float, float] = (1.0, 1.0)  # ground friction multiplier
+    payload: tuple[float, float] = (0.0, 0.0)  # kg added to the trunk
+    com_offset: tuple[float, float] = (0.0, 0.0)  # m, per axis, trunk CoM shift
+    motor_strength: tuple[float, float] = (1.0, 1.0)  # torque multiplier, per joint
+    kp_factor: tuple[float, float] = (1.0, 1.0)
+    kd_factor: tuple[float, float] = (1.0, 1.0)
+    push_interval_s: float = 0.0  # 0 disables random pushes
+    push_vel: float = 0.0  # m/s, max horizontal velocity kick
+
+
+@dataclass(frozen=True)
+class Term:
+    """A reward or termination term as written: expression source, scale, params, location."""
+
+    name: str
+    expr: str
+    scale: float = 1.0
+    params: dict[str, float] = field(default_factory=dict)
+    where: str = ""  # "file:line:col" of the term, for messages
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A whole checked spec.  Produced by ``rewardspec.load``; consumed by ``compile``/backends."""
+
+    name: str
+    robot: str
+    control: Control
+    init: Init
+    commands: dict[str, Command]
+    rewards: dict[str, Term]
+    terminations: dict[str, Term]
+    terrain: Terrain
+    randomization: Randomization
+    params: dict[str, float] = field(default_factory=dict)
+    source: str = ""  # path of the file it was loaded from
+    episode_s: float = 20.0  # episode length (s) before a time-out
+    reward_clip_min: float | None = None  # total reward clipped below at this value, if set

@@ -1,0 +1,21 @@
+"""Shared test setup: JAX on the CPU with the safe scheduler and a persistent compile cache."""
+
+import os
+import pathlib
+
+os.environ["XLA_FLAGS"] = (
+    os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_concurrency_optimized_scheduler=false"
+)
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+_CACHE = ROOT / ".jax_cache"
+
+try:  # the persistent cache keeps repeated MJX compiles out of the suite's wall time
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", str(_CACHE))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+except ImportError:  # pragma: no cover - jax is a hard dependency, but keep collection readable
+    pass
