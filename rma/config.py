@@ -1,0 +1,195 @@
+"""Trainer configuration: typed sections, defaults by backend/device, and ``--set key=value`` overrides.
+
+A :class:`TrainConfig` is the whole resolved configuration of a run; it is
+written to ``<run-dir>/config.yaml`` (and ``config.json``) and stored in every
+checkpoint, so that ``--resume`` and ``rma eval`` rebuild the same networks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import yaml
+
+from rma.errors import RMAError
+
+
+@dataclass
+class EnvConfig:
+    """Observation scales and noise, metrics axis, curriculum switch (legged_gym names and defaults)."""
+
+    ang_vel_scale: float = 0.25  # base_ang_vel * 0.25
+    commands_scale: float = 1.0  # every command * this
+    dof_pos_scale: float = 1.0  # (dof_pos - default) * 1
+    dof_vel_scale: float = 0.05  # dof_vel * 0.05
+    clip_obs: float = 100.0  # observations clipped to +-clip_obs after normalisation
+    add_noise: bool = False  # uniform observation noise (scaled by noise_level)
+    noise_level: float = 1.0
+    noise_gravity: float = 0.05  # per-component noise amplitudes, before the obs scales
+    noise_ang_vel: float = 0.2
+    noise_dof_pos: float = 0.01
+    noise_dof_vel: float = 1.5
+    history_len: int = 50  # steps of (x_t, a_{t-1}) seen by the adaptation module
+    forward_axis: str = "z"  # body axis of travel: "z" in the bipedal stance (nose up), "x" on four legs
+    speed_command: str = ""  # command tracked by forward speed ("" = the spec's first command, if any)
+    curriculum: bool = True  # terrain curriculum (only where the spec's terrain has one)
+    promote_levels: int = 2  # promote an env that climbed >= this many levels above its spawn
+
+
+@dataclass
+class ModelConfig:
+    """Network sizes (RMA: 8-dim latent; rsl_rl-sized MLPs)."""
+
+    actor_hidden: tuple[int, ...] = (512, 256, 128)
+    critic_hidden: tuple[int, ...] = (512, 256, 128)
+    encoder_hidden: tuple[int, ...] = (256, 128)
+    latent_dim: int = 8
+    activation: str = "elu"
+    init_noise_std: float = 1.0
+    adaptation_channels: int = 32  # width of the adaptation module's 1-D convolutions
+
+
+@dataclass
+class PPOConfig:
+    """PPO hyper-parameters (rsl_rl defaults)."""
+
+    num_steps_per_env: int = 24
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 4
+    clip_param: float = 0.2
+    gamma: float = 0.99
+    lam: float = 0.95
+    value_loss_coef: float = 1.0
+    entropy_coef: float = 0.01
+    learning_rate: float = 1e-3
+    max_grad_norm: float = 1.0
+    schedule: str = "adaptive"  # "adaptive" (from the KL) or "fixed"
+    desired_kl: float = 0.01
+    use_clipped_value_loss: bool = True
+
+
+@dataclass
+class StudentConfig:
+    """Phase 2: regression of the adaptation module's z_hat to the teacher's z."""
+
+    learning_rate: float = 5e-4
+    num_steps_per_env: int = 24  # env steps per iteration; one optimiser step per env step
+    max_grad_norm: float = 1.0
+
+
+@dataclass
+class TrainConfig:
+    """Everything a run needs; the CLI flags fill the top-level fields."""
+
+    backend: str = "torch_mujoco"
+    spec: str = ""
+    phase: str = "teacher"
+    teacher: str = ""  # teacher checkpoint (student phase)
+    num_envs: int = 0  # 0: default for the backend/device
+    iterations: int = 100
+    seed: int = 1
+    device: str = ""  # "" : cuda if available for mjx, else cpu
+    run_dir: str = ""
+    save_interval: int = 50  # iterations between checkpoints
+    save_minutes: float = 2.0  # ... or minutes of wall time, whichever comes first
+    max_minutes: float = 0.0  # stop cleanly (and checkpoint) after this much wall time; 0 = never
+    env: EnvConfig = field(default_factory=EnvConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    student: StudentConfig = field(default_factory=StudentConfig)
+
+
+def default_device(backend: str) -> str:
+    """``cuda`` for mjx when a GPU is visible to torch, else ``cpu``."""
+    import torch
+
+    return "cuda" if backend == "mjx" and torch.cuda.is_available() else "cpu"
+
+
+def default_num_envs(backend: str, device: str) -> int:
+    """4096 envs for mjx on a GPU; a few on the CPU (where ~2 cores may be shared)."""
+    if backend == "mjx" and device.startswith("cuda"):
+        return 4096
+    return 32 if backend == "mjx" else 16
+
+
+def to_dict(cfg: TrainConfig) -> dict:
+    """A plain, JSON/YAML-able dict (tuples become lists)."""
+    return dataclasses.asdict(cfg)
+
+
+def from_dict(data: dict) -> TrainConfig:
+    """Rebuild a :class:`TrainConfig` from :func:`to_dict` output (unknown keys are errors)."""
+    cfg = TrainConfig()
+    for key, value in _flatten(data):
+        _assign(cfg, key, value, where="config")
+    return cfg
+
+
+def apply_overrides(cfg: TrainConfig, items: list[str]) -> TrainConfig:
+    """Apply ``--set section.key=value`` items (values parsed as YAML scalars/lists) in place."""
+    for item in items:
+        if "=" not in item:
+            raise RMAError(f"--set {item!r}: expected key=value, e.g. ppo.learning_rate=3e-4")
+        key, text = item.split("=", 1)
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise RMAError(f"--set {key}: cannot parse value {text!r}: {exc.problem}") from None
+        _assign(cfg, key.strip(), value, where="--set")
+    return cfg
+
+
+def _flatten(data: dict, prefix: str = ""):
+    for key, value in data.items():
+        if isinstance(value, dict):
+            yield from _flatten(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
+
+
+def _assign(cfg, dotted: str, value, where: str) -> None:
+    """Set ``cfg.<dotted>`` to ``value`` after checking that the key exists and the type fits."""
+    *path, name = dotted.split(".")
+    obj = cfg
+    for part in path:
+        if not dataclasses.is_dataclass(obj) or not hasattr(obj, part):
+            raise RMAError(f"{where} {dotted}: unknown section {part!r}")
+        obj = getattr(obj, part)
+    fields = {f.name: f for f in dataclasses.fields(obj)} if dataclasses.is_dataclass(obj) else {}
+    if name not in fields or dataclasses.is_dataclass(getattr(obj, name)):
+        known = ", ".join(sorted(f for f in fields if not dataclasses.is_dataclass(getattr(obj, f))))
+        raise RMAError(f"{where} {dotted}: unknown key {name!r} (known: {known})")
+    setattr(obj, name, _coerce(getattr(obj, name), value, f"{where} {dotted}"))
+
+
+def _coerce(current, value, where: str):
+    """Convert ``value`` to the type of the field's current value, or fail with one line."""
+    kind = type(current)
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        raise RMAError(f"{where}: expected true/false, got {value!r}")
+    if kind is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise RMAError(f"{where}: expected an integer, got {value!r}")
+    if kind is float:
+        if isinstance(value, str):  # YAML 1.1 reads "3e-4" as a string
+            try:
+                value = float(value)
+            except ValueError:
+                pass
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        raise RMAError(f"{where}: expected a number, got {value!r}")
+    if kind is str:
+        return "" if value is None else str(value)
+    if kind is tuple:
+        if isinstance(value, int) and not isinstance(value, bool):
+            value = [value]
+        if isinstance(value, (list, tuple)) and all(isinstance(v, int) and v > 0 for v in value):
+            return tuple(value)
+        raise RMAError(f"{where}: expected a list of positive integers, got {value!r}")
+    raise RMAError(f"{where}: cannot set a value of type {kind.__name__}")  # pragma: no cover

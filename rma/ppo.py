@@ -1,0 +1,184 @@
+"""rsl_rl-style PPO: rollout storage, GAE, clipped surrogate and value losses, adaptive learning rate.
+
+Usage per iteration (see :mod:`rma.runner`)::
+
+    for _ in range(num_steps_per_env):
+        actions = ppo.act(obs, factors)
+        obs, factors, rewards, dones, time_outs = env.step(actions) ...
+        ppo.process_env_step(rewards, dones, time_outs)
+    ppo.compute_returns(obs, factors)
+    losses = ppo.update()
+
+All tensors stay on the device; ``update`` returns tensors (read them once per
+iteration for logging).  Under DDP, gradients and the KL are all-reduced so
+every rank takes the same optimiser step.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from rma.config import PPOConfig
+from rma.models import ActorCritic
+
+
+class RolloutStorage:
+    """Fixed-size (T, N, ...) buffers for one PPO rollout."""
+
+    def __init__(self, num_steps: int, num_envs: int, obs_dim: int, factor_dim: int, num_actions: int, device):
+        def buf(*shape):
+            return torch.zeros(num_steps, num_envs, *shape, device=device)
+
+        self.obs, self.factors = buf(obs_dim), buf(factor_dim)
+        self.actions, self.mu, self.sigma = buf(num_actions), buf(num_actions), buf(num_actions)
+        self.log_probs, self.values, self.rewards, self.dones = buf(), buf(), buf(), buf()
+        self.returns, self.advantages = buf(), buf()
+        self.num_steps, self.step = num_steps, 0
+
+
+def gae(rewards, values, dones, last_values, gamma: float, lam: float):
+    """Generalised advantage estimation over (T, N) tensors; returns (returns, advantages)."""
+    advantages = torch.zeros_like(rewards)
+    running = torch.zeros_like(last_values)
+    for t in reversed(range(rewards.shape[0])):
+        next_values = last_values if t == rewards.shape[0] - 1 else values[t + 1]
+        not_done = 1.0 - dones[t]  # no bootstrap across an episode end
+        delta = rewards[t] + gamma * next_values * not_done - values[t]  # TD error
+        running = delta + gamma * lam * not_done * running  # A_t = delta_t + gamma*lam*A_{t+1}
+        advantages[t] = running
+    return advantages + values, advantages  # R_t = A_t + V(s_t)
+
+
+class PPO:
+    """Proximal Policy Optimisation of an :class:`ActorCritic` (rsl_rl semantics)."""
+
+    def __init__(self, model: ActorCritic, cfg: PPOConfig, num_envs: int, obs_dim: int, factor_dim: int,
+                 num_actions: int, device):
+        self.model, self.cfg, self.device = model, cfg, device
+        self.learning_rate = cfg.learning_rate
+        self.optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate)
+        self.storage = RolloutStorage(cfg.num_steps_per_env, num_envs, obs_dim, factor_dim, num_actions, device)
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, factors: torch.Tensor) -> torch.Tensor:
+        """Sample actions for normalised ``obs``/``factors`` and record what ``update`` needs."""
+        s, t = self.storage, self.storage.step
+        dist = self.model.distribution(obs, factors)
+        actions = dist.sample()
+        s.obs[t], s.factors[t], s.actions[t] = obs, factors, actions
+        s.values[t] = self.model.value(obs, factors)
+        s.log_probs[t] = dist.log_prob(actions).sum(-1)
+        s.mu[t], s.sigma[t] = dist.mean, dist.stddev
+        return actions
+
+    @torch.no_grad()
+    def process_env_step(self, rewards: torch.Tensor, dones: torch.Tensor, time_outs: torch.Tensor) -> None:
+        """Store the step's rewards/dones; bootstrap time-outs with V(s_t) as rsl_rl does."""
+        s, t = self.storage, self.storage.step
+        # a time-out is not a failure: add the discounted value the episode would have gone on to earn
+        s.rewards[t] = rewards + self.cfg.gamma * s.values[t] * time_outs.float()
+        s.dones[t] = dones.float()
+        s.step += 1
+
+    @torch.no_grad()
+    def compute_returns(self, last_obs: torch.Tensor, last_factors: torch.Tensor) -> None:
+        """GAE returns/advantages for the filled rollout; advantages normalised over the whole batch."""
+        s = self.storage
+        last_values = self.model.value(last_obs, last_factors)
+        s.returns, adv = gae(s.rewards, s.values, s.dones, last_values, self.cfg.gamma, self.cfg.lam)
+        s.advantages = (adv - adv.mean()) / (adv.std() + 1e-8)  # per-batch advantage normalisation
+
+    def update(self) -> dict[str, torch.Tensor]:
+        """Run the PPO epochs over minibatches; returns mean losses (tensors) and resets the storage."""
+        cfg, s = self.cfg, self.storage
+        flat = {k: getattr(s, k).flatten(0, 1) for k in
+                ("obs", "factors", "actions", "log_probs", "values", "returns", "advantages", "mu", "sigma")}
+        batch = flat["obs"].shape[0]
+        mb_size = batch // cfg.num_mini_batches
+        sums = {k: torch.zeros((), device=self.device) for k in ("surrogate", "value", "entropy", "kl")}
+        updates = 0
+        for _ in range(cfg.num_learning_epochs):
+            perm = torch.randperm(batch, device=self.device)
+            for i in range(cfg.num_mini_batches):
+                mb = {k: v[perm[i * mb_size:(i + 1) * mb_size]] for k, v in flat.items()}
+                losses = self._minibatch_step(mb)
+                for k in sums:
+                    sums[k] += losses[k]
+                updates += 1
+        s.step = 0
+        out = {k: v / updates for k, v in sums.items()}
+        out["learning_rate"] = torch.tensor(self.learning_rate)
+        out["noise_std"] = self.model.std.detach().mean()
+        return out
+
+    def _minibatch_step(self, mb: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        cfg = self.cfg
+        dist = self.model.distribution(mb["obs"], mb["factors"])
+        log_prob = dist.log_prob(mb["actions"]).sum(-1)
+        value = self.model.value(mb["obs"], mb["factors"])
+        entropy = dist.entropy().sum(-1).mean()
+        with torch.no_grad():
+            # KL(old || new) of the two diagonal Gaussians, averaged over the minibatch
+            sigma_new, sigma_old = dist.stddev, mb["sigma"]
+            kl = (torch.log(sigma_new / sigma_old)
+                  + (sigma_old.square() + (mb["mu"] - dist.mean).square()) / (2.0 * sigma_new.square())
+                  - 0.5).sum(-1).mean()
+            if torch.distributed.is_available() and torch.distributed.is_initialized():
+                torch.distributed.all_reduce(kl)  # one LR decision for every rank
+                kl /= torch.distributed.get_world_size()
+        if cfg.schedule == "adaptive":
+            self._adapt_learning_rate(kl)
+        ratio = torch.exp(log_prob - mb["log_probs"])  # pi_new(a|s) / pi_old(a|s)
+        surr = -mb["advantages"] * ratio  # unclipped surrogate (negated: we minimise)
+        surr_clipped = -mb["advantages"] * ratio.clamp(1.0 - cfg.clip_param, 1.0 + cfg.clip_param)  # clipped one
+        surrogate = torch.max(surr, surr_clipped).mean()  # pessimistic bound of the two
+        if cfg.use_clipped_value_loss:
+            # value moves at most clip_param from the rollout's estimate; take the worse of both errors
+            v_clipped = mb["values"] + (value - mb["values"]).clamp(-cfg.clip_param, cfg.clip_param)
+            value_loss = torch.max((value - mb["returns"]).square(), (v_clipped - mb["returns"]).square()).mean()
+        else:
+            value_loss = (value - mb["returns"]).square().mean()  # plain regression to the returns
+        loss = surrogate + cfg.value_loss_coef * value_loss - cfg.entropy_coef * entropy  # total objective
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        _all_reduce_gradients(self.model)
+        torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.max_grad_norm)  # global norm clip
+        self.optimizer.step()
+        return {"surrogate": surrogate.detach(), "value": value_loss.detach(), "entropy": entropy.detach(),
+                "kl": kl}
+
+    def _adapt_learning_rate(self, kl: torch.Tensor) -> None:
+        """rsl_rl rule: lr /= 1.5 when KL > 2*target, lr *= 1.5 when KL < target/2 (bounded 1e-5..1e-2)."""
+        # one host read per minibatch (not per env step); the branch needs the value
+        kl_value = float(kl)
+        if kl_value > 2.0 * self.cfg.desired_kl:
+            self.learning_rate = max(1e-5, self.learning_rate / 1.5)
+        elif 0.0 < kl_value < 0.5 * self.cfg.desired_kl:
+            self.learning_rate = min(1e-2, self.learning_rate * 1.5)
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate
+
+    def state_dict(self) -> dict:
+        """Optimiser state and current learning rate (for checkpoints)."""
+        return {"optimizer": self.optimizer.state_dict(), "learning_rate": self.learning_rate}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` output."""
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.learning_rate = float(state["learning_rate"])
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate
+
+
+def _all_reduce_gradients(model: torch.nn.Module) -> None:
+    """Average gradients over DDP ranks in one flat all-reduce (no-op without a process group)."""
+    if not (torch.distributed.is_available() and torch.distributed.is_initialized()):
+        return
+    grads = [p.grad for p in model.parameters() if p.grad is not None]
+    flat = torch.cat([g.reshape(-1) for g in grads])
+    torch.distributed.all_reduce(flat)
+    flat /= torch.distributed.get_world_size()
+    offset = 0
+    for g in grads:
+        g.copy_(flat[offset:offset + g.numel()].view_as(g))
+        offset += g.numel()
