@@ -1,0 +1,104 @@
+"""Closed-form A1 kinematics for any array module ``xp`` (numpy, jax.numpy, torch).
+
+Every backend turns its engine's root and joint state into the same points with
+these functions, so foot heights, contact probes and the standing height agree
+across simulators to float precision.  Shapes: ``quat`` ``(..., 4)`` wxyz,
+vectors ``(..., 3)``, ``dof_pos`` ``(..., 12)`` in canonical joint order.
+
+The A1 leg is hip (about trunk x) -> thigh (about y) -> calf (about y); all
+URDF joint frames have zero rpy, so a point ``p`` fixed in a leg link is, in the
+trunk frame, ``hip + Rx(q_hip) (thigh_off + Ry(q_thigh) (...))``.
+"""
+
+from __future__ import annotations
+
+import functools
+
+from rewardspec.state import LEG_NAMES
+
+
+def _stack(xp, parts):
+    return xp.stack(parts, axis=-1)
+
+
+def quat_rotate(xp, quat, v):
+    """Rotate vectors ``v`` by unit quaternions ``quat`` (wxyz): body -> world."""
+    w, x, y, z = quat[..., 0:1], quat[..., 1:2], quat[..., 2:3], quat[..., 3:4]
+    u = xp.concatenate([x, y, z], axis=-1)
+    t = 2.0 * cross(xp, u, v)
+    return v + w * t + cross(xp, u, t)
+
+
+def quat_rotate_inverse(xp, quat, v):
+    """Rotate vectors ``v`` by the inverse of ``quat`` (wxyz): world -> body."""
+    conj = xp.concatenate([quat[..., 0:1], -quat[..., 1:4]], axis=-1)
+    return quat_rotate(xp, conj, v)
+
+
+def cross(xp, a, b):
+    """Cross product over the last axis (written out so it works for every ``xp``)."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return _stack(xp, [ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
+
+
+def _rot_x(xp, c, s, v):
+    return _stack(xp, [v[..., 0], c * v[..., 1] - s * v[..., 2], s * v[..., 1] + c * v[..., 2]])
+
+
+def _rot_y(xp, c, s, v):
+    return _stack(xp, [c * v[..., 0] + s * v[..., 2], v[..., 1], -s * v[..., 0] + c * v[..., 2]])
+
+
+@functools.cache
+def leg_offsets() -> dict[str, dict[str, tuple[float, float, float]]]:
+    """Per leg: ``hip`` (hip joint in the trunk), ``thigh`` (thigh joint in the hip link),
+    ``knee`` (calf joint in the thigh link), ``foot`` (foot centre in the calf link), from the URDF."""
+    from rewardspec.robot import a1
+
+    robot = a1.urdf()
+    out = {}
+    for leg in LEG_NAMES:
+        hip, thigh, calf = (robot.joints[a1.MJ_JOINT[f"{leg}_{k}"]] for k in ("hip", "thigh", "calf"))
+        foot = robot.joints[a1.FOOT_JOINT[leg]]
+        for j, axis in ((hip, (1.0, 0.0, 0.0)), (thigh, (0.0, 1.0, 0.0)), (calf, (0.0, 1.0, 0.0))):
+            if tuple(j.axis) != axis or any(j.rpy):
+                raise ValueError(f"{j.name}: closed-form kinematics expects axis {axis} and zero rpy")
+        out[leg] = {"hip": hip.xyz, "thigh": thigh.xyz, "knee": calf.xyz, "foot": foot.xyz}
+    return out
+
+
+def leg_points_local(xp, dof_pos, leg: int, thigh_pts=(), calf_pts=()):
+    """Points of leg ``leg`` (canonical index) in the trunk frame: ``(knee, foot, thigh_pts..., calf_pts...)``.
+
+    ``thigh_pts`` / ``calf_pts`` are points fixed in the thigh / calf link frames
+    (tuples of 3 floats); each returned point has shape ``dof_pos.shape[:-1] + (3,)``.
+    """
+    off = leg_offsets()[LEG_NAMES[leg]]
+    q_hip, q_thigh, q_calf = dof_pos[..., 3 * leg], dof_pos[..., 3 * leg + 1], dof_pos[..., 3 * leg + 2]
+    ch, sh = xp.cos(q_hip), xp.sin(q_hip)
+    ct, st = xp.cos(q_thigh), xp.sin(q_thigh)
+    cc, sc = xp.cos(q_thigh + q_calf), xp.sin(q_thigh + q_calf)
+    zero = q_hip * 0.0
+
+    def const(p):
+        return _stack(xp, [zero + p[0], zero + p[1], zero + p[2]])
+
+    # everything below the hip joint, expressed in the (unrotated) hip frame
+    thigh_origin = const(off["thigh"])
+    knee = thigh_origin + _rot_y(xp, ct, st, const(off["knee"]))
+    pts_hip = [knee, knee + _rot_y(xp, cc, sc, const(off["foot"]))]
+    pts_hip += [thigh_origin + _rot_y(xp, ct, st, const(p)) for p in thigh_pts]
+    pts_hip += [knee + _rot_y(xp, cc, sc, const(p)) for p in calf_pts]
+    hip = const(off["hip"])
+    return [hip + _rot_x(xp, ch, sh, p) for p in pts_hip]
+
+
+def foot_positions_local(xp, dof_pos):
+    """Foot sphere centres in the trunk frame, ``(..., 4, 3)`` in leg order."""
+    return xp.stack([leg_points_local(xp, dof_pos, i)[1] for i in range(len(LEG_NAMES))], axis=-2)
+
+
+def to_world(xp, base_pos, base_quat, points_local):
+    """Trunk-frame points ``(..., K, 3)`` to world (env-origin) coordinates."""
+    return base_pos[..., None, :] + quat_rotate(xp, base_quat[..., None, :], points_local)
