@@ -1,0 +1,41 @@
+"""Load a spec, compile it for torch, and build a backend + :class:`rma.env.RMAEnv`, with one-line errors."""
+
+from __future__ import annotations
+
+import os
+
+from rma.config import EnvConfig
+from rma.errors import RMAError
+
+BACKEND_NAMES = ("mjx", "torch_mujoco", "pybullet")
+
+
+def load_spec(path: str):
+    """``(spec, compiled)`` for the spec file ``path``; a bad spec is an :class:`RMAError` (one line)."""
+    import rewardspec
+    from rewardspec.dsl.errors import SpecError
+
+    if not path:
+        raise RMAError("--spec is required (a rewardspec YAML file, e.g. specs/plain.yaml)")
+    if not os.path.isfile(path):
+        raise RMAError(f"spec {path}: no such file")
+    try:
+        spec = rewardspec.load(path)
+        return spec, rewardspec.compile(spec, target="torch")
+    except SpecError as exc:
+        raise RMAError(str(exc)) from None
+
+
+def make_env(backend_name: str, spec, compiled, num_envs: int, seed: int, device: str, cfg: EnvConfig):
+    """Build ``backend_name`` for ``spec`` and wrap it in an :class:`RMAEnv` on ``device``."""
+    from rewardspec.backends import BackendError, make
+
+    from rma.env import RMAEnv
+
+    if backend_name not in BACKEND_NAMES:
+        raise RMAError(f"--backend {backend_name!r}: choose one of {', '.join(BACKEND_NAMES)}")
+    try:
+        backend = make(backend_name, spec, num_envs, seed=seed, device=device)
+    except BackendError as exc:
+        raise RMAError(f"backend {backend_name}: {exc}") from None
+    return RMAEnv(backend, compiled, cfg, device=device, seed=seed)

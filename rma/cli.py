@@ -1,0 +1,120 @@
+"""``rma train | eval | play`` (console script ``rma``; also ``python -m rma`` and ``torchrun -m rma``).
+
+Every user error (bad flag, spec, checkpoint, run directory) is one line on
+stderr, ``rma: error: ...``, with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from rma.errors import RMAError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage dump) and exit status 2."""
+
+    def error(self, message):  # noqa: D401 - argparse's hook
+        raise RMAError(message)
+
+
+def _key_values(items: list[str], flag: str) -> dict[str, float]:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise RMAError(f"{flag} {item!r}: expected NAME=NUMBER, e.g. {flag} vel=1.0") from None
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``rma`` argument parser (three sub-commands)."""
+    p = _Parser(prog="rma", description="RMA trainer for rewardspec specs on any backend.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    t = sub.add_parser("train", help="train a teacher (PPO) or a student (adaptation module)")
+    t.add_argument("--backend", choices=("mjx", "torch_mujoco", "pybullet"))
+    t.add_argument("--spec", help="rewardspec YAML spec")
+    t.add_argument("--phase", choices=("teacher", "student"))
+    t.add_argument("--teacher", help="teacher checkpoint (student phase)")
+    t.add_argument("--num-envs", type=int, help="envs per rank (default: 4096 for mjx on cuda, 16-32 on CPU)")
+    t.add_argument("--iterations", type=int, help="total iterations of the run (a resumed run continues to it)")
+    t.add_argument("--seed", type=int)
+    t.add_argument("--device", help="torch device of the trainer (default: cuda for mjx if available, else cpu)")
+    t.add_argument("--run-dir", help="output directory (default runs/<spec>-<phase>-<time>)")
+    t.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint")
+    t.add_argument("--max-minutes", type=float, help="stop cleanly (with a checkpoint) after this wall time")
+    t.add_argument("--save-interval", type=int, help="iterations between kept checkpoints")
+    t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override, e.g. ppo.learning_rate=3e-4 (repeatable)")
+    t.add_argument("--quiet", action="store_true", help="no progress line")
+
+    for name, helptext in (("eval", "measure a checkpoint"), ("play", "render a checkpoint to mp4/gif")):
+        e = sub.add_parser(name, help=helptext)
+        e.add_argument("--checkpoint", required=True)
+        e.add_argument("--backend", required=True, choices=("mjx", "torch_mujoco", "pybullet"))
+        e.add_argument("--spec", required=True)
+        e.add_argument("--num-envs", type=int, default=1024 if name == "eval" else 1)
+        e.add_argument("--seconds", type=float, default=20.0 if name == "eval" else 5.0)
+        e.add_argument("--device", default="")
+        e.add_argument("--seed", type=int, default=0)
+        e.add_argument("--command", action="append", default=[], metavar="NAME=VALUE",
+                       help="hold a command at a value, e.g. --command vel=1.0 (repeatable)")
+        e.add_argument("--spawn-level", type=int, default=0, help="pit_stairs ring every env starts on")
+        if name == "eval":
+            e.add_argument("--json", help="write the metrics here")
+        else:
+            e.add_argument("--out", required=True, help="FILE.gif or FILE.mp4")
+            e.add_argument("--plot", help="PNG of the per-term rewards over the rollout")
+            e.add_argument("--width", type=int, default=480)
+            e.add_argument("--height", type=int, default=360)
+    return p
+
+
+def _run(argv: list[str] | None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "train":
+        from rma.train import train
+
+        flags = {k: getattr(args, k) for k in ("backend", "spec", "phase", "teacher", "num_envs", "iterations",
+                                              "seed", "device", "run_dir", "max_minutes", "save_interval")}
+        train(flags, args.set, resume=args.resume or "", quiet=args.quiet)
+        return 0
+    from rma.config import default_device
+
+    device = args.device or default_device(args.backend)
+    commands = _key_values(args.command, "--command")
+    if args.command == "eval":
+        from rma.evaluate import evaluate, format_table
+
+        result = evaluate(args.checkpoint, args.backend, args.spec, args.num_envs, args.seconds, device,
+                          args.seed, commands, args.spawn_level)
+        print(format_table(result))
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(result, fh, indent=2)
+        return 0
+    from rma.play import play
+
+    play(args.checkpoint, args.backend, args.spec, args.out, plot=args.plot, seconds=args.seconds,
+         num_envs=args.num_envs, device=device, seed=args.seed, commands=commands,
+         spawn_level=args.spawn_level, width=args.width, height=args.height)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status (0 ok, 2 user error)."""
+    try:
+        return _run(argv)
+    except RMAError as exc:
+        print(f"rma: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rma: interrupted", file=sys.stderr)
+        return 130

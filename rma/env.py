@@ -1,0 +1,217 @@
+"""RMAEnv: a backend plus a compiled spec, as a vectorised RL environment in torch.
+
+Observation x_t with a_{t-1} (legged_gym scales, ``env.*`` in the config)::
+
+    [projected_gravity (3), base_ang_vel * 0.25 (3), commands * commands_scale (C),
+     (dof_pos - default_dof_pos) * 1 (12), dof_vel * 0.05 (12), last actions (12)]
+
+Rewards follow legged_gym: each compiled term is already multiplied by its
+spec scale; the env multiplies by the policy step ``dt`` (so a scale means
+"per second"), sums them, and keeps per-term episode sums.  Episodes end on
+any spec termination (a fall) or after ``spec.episode_s`` (a time-out, which
+PPO bootstraps).  Commands are drawn uniformly in their ranges at reset and
+every ``resample_s``.  On ``pit_stairs`` the curriculum moves each env's
+``backend.spawn_level``: promoted after climbing ``promote_levels`` (2) above
+its spawn, demoted after falling without climbing a level (legged_gym).
+The env keeps the last ``history_len`` observations for the RMA student.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from rma.config import EnvConfig
+from rma.errors import RMAError
+from rma.metrics import EpisodeStats
+
+NUM_ACTIONS = 12
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass
+class Step:
+    """What :meth:`RMAEnv.step` returns (all (N, ...) tensors on the env device)."""
+
+    obs: torch.Tensor  # next observation (raw, un-normalised); after a reset, the new episode's first
+    factors: torch.Tensor  # privileged env factors e_t (N, 19)
+    rewards: torch.Tensor  # sum of the terms * dt
+    dones: torch.Tensor  # bool: episode ended (fall or time-out)
+    time_outs: torch.Tensor  # bool: ended by time-out only (bootstrapped by PPO)
+
+
+class RMAEnv:
+    """Vectorised env over ``backend`` (``rewardspec.backends.make``) and ``compiled`` (torch target)."""
+
+    def __init__(self, backend, compiled, cfg: EnvConfig, device="cpu", seed: int = 0):
+        from rewardspec.backends import to_torch
+
+        self._to_torch = to_torch
+        self.backend, self.compiled, self.cfg = backend, compiled, cfg
+        self.spec = compiled.spec
+        self.device = torch.device(device)
+        self.num_envs = int(backend.num_envs)
+        self.dt = float(self.spec.control.dt)
+        self.max_episode_length = int(math.ceil(self.spec.episode_s / self.dt))
+        self.command_names = list(self.spec.commands)
+        self.term_names = list(self.spec.rewards)
+        if cfg.forward_axis not in _AXES:
+            raise RMAError(f"env.forward_axis {cfg.forward_axis!r}: choose x, y or z")
+        self.forward_index = _AXES[cfg.forward_axis]
+        self.speed_command = cfg.speed_command or (self.command_names[0] if self.command_names else "")
+        if self.speed_command and self.speed_command not in self.command_names:
+            raise RMAError(f"env.speed_command {self.speed_command!r}: the spec's commands are "
+                           f"{', '.join(self.command_names) or 'none'}")
+        terrain = self.spec.terrain
+        self.curriculum = cfg.curriculum and terrain.type == "pit_stairs" and terrain.curriculum
+        self.num_levels = int(terrain.num_levels) if terrain.type == "pit_stairs" else 0
+        self.generator = torch.Generator(device=self.device).manual_seed(int(seed))
+
+        n, dev = self.num_envs, self.device
+        lo_hi = [self.spec.commands[c].range for c in self.command_names]
+        self.cmd_lo = torch.tensor([r[0] for r in lo_hi], device=dev)
+        self.cmd_hi = torch.tensor([r[1] for r in lo_hi], device=dev)
+        self.resample_steps = torch.tensor(
+            [max(1, round(self.spec.commands[c].resample_s / self.dt)) for c in self.command_names],
+            device=dev, dtype=torch.long)
+        self.commands = torch.zeros(n, len(self.command_names), device=dev)
+        self.actions = torch.zeros(n, NUM_ACTIONS, device=dev)
+        self.episode_length = torch.zeros(n, device=dev, dtype=torch.long)
+        self.episode_reward = torch.zeros(n, device=dev)
+        self.episode_terms = torch.zeros(n, len(self.term_names), device=dev)
+        self.episode_max_level = torch.zeros(n, device=dev)
+        self.obs_dim = 3 + 3 + len(self.command_names) + 12 + 12 + NUM_ACTIONS
+        self.factor_dim = int(self._to_torch(backend.env_factors).shape[-1])
+        self.history = torch.zeros(n, cfg.history_len, self.obs_dim, device=dev)
+        self.stats = EpisodeStats(n, self.term_names, dev)
+        self._noise = self._noise_vector()
+        self.state: dict[str, torch.Tensor] = {}
+
+    # ------------------------------------------------------------------ public API
+    def reset(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reset every env; returns the first observation and env factors."""
+        self.backend.reset(None)
+        all_ids = torch.arange(self.num_envs, device=self.device)
+        self._clear(all_ids)
+        self.state = self._read_state()
+        obs = self._observe()
+        self.history[:, -1] = obs
+        return obs, self.factors()
+
+    def factors(self) -> torch.Tensor:
+        """Privileged env factors e_t (N, 19)."""
+        return self._to_torch(self.backend.env_factors).to(self.device, torch.float32)
+
+    def step(self, actions: torch.Tensor) -> Step:
+        """Apply actions (N, 12) for one policy step; resets ended envs; returns a :class:`Step`."""
+        clip = self.spec.control.clip_actions
+        self.actions = actions.detach().clamp(-clip, clip)
+        self.backend.step(self.actions)
+        state = self._read_state()
+        self.episode_length += 1
+        commands = self._command_dict()
+        total, terms = self.compiled.reward(state, commands)
+        rewards = total * self.dt  # legged_gym: scale * dt, so a scale is a rate per second
+        terminated, _ = self.compiled.terminations(state, commands)
+        terminated = terminated.bool()
+        timed_out = (self.episode_length >= self.max_episode_length) & ~terminated
+        dones = terminated | timed_out
+        self.episode_reward += rewards
+        self.episode_terms += torch.stack([terms[n] for n in self.term_names], dim=-1) * self.dt
+        level = state["terrain_level"]
+        self.episode_max_level = torch.maximum(self.episode_max_level, level)
+        speed = state["base_lin_vel"][:, self.forward_index]
+        track = (speed - commands[self.speed_command]).abs() if self.speed_command else None
+        self.stats.record_step(speed, track, level, state["height_interval"])
+        self.stats.record_episodes(dones, terminated, timed_out, self.episode_reward,
+                                   self.episode_length.float(), self.episode_terms)
+        ids = dones.nonzero().squeeze(-1)  # the one host sync per step: which envs to re-spawn
+        if ids.numel() > 0:
+            if self.curriculum:
+                self._update_curriculum(ids, terminated)
+            self.backend.reset(ids)
+            self._clear(ids)
+            state = self._read_state()
+        self._resample_due_commands()
+        self.state = state
+        obs = self._observe()
+        self.history = torch.cat([self.history[:, 1:], obs[:, None]], dim=1)  # newest last
+        return Step(obs, self.factors(), rewards, dones, timed_out)
+
+    # ------------------------------------------------------------------ internals
+    def _read_state(self) -> dict[str, torch.Tensor]:
+        return {k: self._to_torch(v).to(self.device) for k, v in self.backend.state().items()}
+
+    def _command_dict(self) -> dict[str, torch.Tensor]:
+        return {name: self.commands[:, i] for i, name in enumerate(self.command_names)}
+
+    def _observe(self) -> torch.Tensor:
+        s, c = self.state, self.cfg
+        obs = torch.cat([
+            s["projected_gravity"],
+            s["base_ang_vel"] * c.ang_vel_scale,
+            self.commands * c.commands_scale,
+            (s["dof_pos"] - s["default_dof_pos"]) * c.dof_pos_scale,
+            s["dof_vel"] * c.dof_vel_scale,
+            self.actions,
+        ], dim=-1)
+        if c.add_noise:  # uniform noise in +-noise (legged_gym's noise_scale_vec)
+            u = torch.rand(obs.shape, generator=self.generator, device=self.device)
+            obs = obs + (2.0 * u - 1.0) * self._noise
+        return obs
+
+    def _noise_vector(self) -> torch.Tensor:
+        c, nc = self.cfg, len(self.command_names)
+        parts = [torch.full((3,), c.noise_gravity), torch.full((3,), c.noise_ang_vel * c.ang_vel_scale),
+                 torch.zeros(nc), torch.full((12,), c.noise_dof_pos * c.dof_pos_scale),
+                 torch.full((12,), c.noise_dof_vel * c.dof_vel_scale), torch.zeros(NUM_ACTIONS)]
+        return (torch.cat(parts) * c.noise_level).to(self.device)
+
+    def _clear(self, ids: torch.Tensor) -> None:
+        """Zero the per-episode buffers of ``ids`` and draw their commands."""
+        self.episode_length[ids] = 0
+        self.episode_reward[ids] = 0.0
+        self.episode_terms[ids] = 0.0
+        self.episode_max_level[ids] = 0.0
+        self.actions[ids] = 0.0
+        self.history[ids] = 0.0
+        self._sample_commands(ids, torch.ones(len(self.command_names), dtype=torch.bool, device=self.device))
+
+    def _sample_commands(self, ids: torch.Tensor, which: torch.Tensor) -> None:
+        if not self.command_names:
+            return
+        u = torch.rand(ids.shape[0], len(self.command_names), generator=self.generator, device=self.device)
+        new = self.cmd_lo + u * (self.cmd_hi - self.cmd_lo)  # uniform in [lo, hi]
+        self.commands[ids] = torch.where(which, new, self.commands[ids])
+
+    def _resample_due_commands(self) -> None:
+        """Redraw each command whose ``resample_s`` period divides the episode length (no host sync)."""
+        if not self.command_names:
+            return
+        due = (self.episode_length[:, None] % self.resample_steps == 0) & (self.episode_length[:, None] > 0)
+        u = torch.rand(self.commands.shape, generator=self.generator, device=self.device)
+        self.commands = torch.where(due, self.cmd_lo + u * (self.cmd_hi - self.cmd_lo), self.commands)
+
+    def _update_curriculum(self, ids: torch.Tensor, terminated: torch.Tensor) -> None:
+        """legged_gym terrain curriculum on the spawn ring of the envs ``ids`` that just ended."""
+        spawn = self._to_torch(self.backend.spawn_level).to(self.device).long()
+        climbed = self.episode_max_level[ids].long() - spawn[ids]  # levels gained above the spawn ring
+        up = climbed >= self.cfg.promote_levels
+        down = terminated[ids] & (climbed < 1)  # fell without climbing a level
+        new = spawn[ids] + up.long() - down.long()
+        top = max(self.num_levels - self.cfg.promote_levels, 0)  # highest spawn that can still promote
+        rand = torch.randint(0, top + 1, new.shape, generator=self.generator, device=self.device)
+        new = torch.where(new > top, rand, new.clamp_min(0))  # solved the top: a random ring (legged_gym)
+        spawn[ids] = new
+        self._write_spawn(spawn)
+
+    def _write_spawn(self, spawn: torch.Tensor) -> None:
+        current = self.backend.spawn_level
+        if isinstance(current, torch.Tensor):
+            current.copy_(spawn.to(current.device, current.dtype))
+        else:  # numpy or JAX array: hand over a host array of the same dtype
+            import numpy as np
+
+            self.backend.spawn_level = np.asarray(spawn.cpu().numpy(), dtype=np.asarray(current).dtype)

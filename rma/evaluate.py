@@ -1,0 +1,110 @@
+"""``rma eval``: run a teacher or student checkpoint on any backend and measure it (sim2sim with numbers).
+
+The policy acts deterministically (mean actions).  Every env starts at
+``spawn_level`` (0: the pit floor) with the curriculum off, runs ``seconds`` of
+simulated time, and is re-spawned when an episode ends.  Metric definitions:
+:mod:`rma.metrics` (``fall_rate`` counts the episodes still running at the end,
+so it is a fall probability).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from rma import checkpoint
+from rma.build import load_spec, make_env
+from rma.config import from_dict
+from rma.errors import RMAError
+from rma.models import StudentPolicy
+
+
+class Policy:
+    """Deterministic actions from a checkpoint: the teacher reads env factors, the student only history."""
+
+    def __init__(self, ckpt: dict, device, path: str = "checkpoint"):
+        self.kind = ckpt["kind"]
+        model, self.obs_norm, self.factor_norm, adaptation = checkpoint.build_policy(ckpt, device, path)
+        self.model = model.eval()
+        self.student = StudentPolicy(self.obs_norm, adaptation, self.model).eval() if adaptation else None
+
+    @torch.no_grad()
+    def __call__(self, env) -> torch.Tensor:
+        """Actions for the env's current observation (and history / factors)."""
+        if self.student is not None:
+            return self.student(env.history)
+        z = self.model.latent(self.factor_norm(env.factors()))
+        return self.model.action_mean(self.obs_norm(env.history[:, -1]), z)
+
+
+def check_compatible(ckpt: dict, env, path: str) -> None:
+    """The checkpoint's observation layout must match the env's (same commands, same size)."""
+    if list(ckpt["commands"]) != env.command_names:
+        raise RMAError(f"{path}: trained with commands {ckpt['commands']}, the spec has {env.command_names}")
+    if ckpt["obs_dim"] != env.obs_dim or ckpt["factor_dim"] != env.factor_dim:
+        raise RMAError(f"{path}: obs/factor sizes {ckpt['obs_dim']}/{ckpt['factor_dim']} != "
+                       f"{env.obs_dim}/{env.factor_dim} of this spec")
+
+
+def fix_commands(env, fixed: dict[str, float]) -> None:
+    """Hold the named commands at constant values (e.g. ``vel=1.0``) for the whole rollout."""
+    for name, value in fixed.items():
+        if name not in env.command_names:
+            raise RMAError(f"--command {name}: the spec's commands are {', '.join(env.command_names) or 'none'}")
+        i = env.command_names.index(name)
+        env.cmd_lo[i] = env.cmd_hi[i] = float(value)
+
+
+def prepare(ckpt_path: str, backend: str, spec_path: str, num_envs: int, device: str, seed: int,
+            commands: dict[str, float] | None = None, spawn_level: int = 0):
+    """Load checkpoint and spec, build the env (curriculum off, fixed spawn ring); returns ``(env, policy, ckpt)``."""
+    ckpt = checkpoint.load(ckpt_path)
+    cfg = from_dict(ckpt["config"])
+    cfg.env.curriculum = False
+    spec, compiled = load_spec(spec_path)
+    torch.manual_seed(seed)
+    env = make_env(backend, spec, compiled, num_envs, seed, device, cfg.env)
+    check_compatible(ckpt, env, ckpt_path)
+    fix_commands(env, commands or {})
+    if env.num_levels:
+        if not 0 <= spawn_level <= env.num_levels:
+            raise RMAError(f"--spawn-level {spawn_level}: the terrain has levels 0..{env.num_levels}")
+        env._write_spawn(torch.full((env.num_envs,), spawn_level, dtype=torch.long))
+    return env, Policy(ckpt, env.device, ckpt_path), ckpt
+
+
+def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024, seconds: float = 20.0,
+             device: str = "cpu", seed: int = 0, commands: dict[str, float] | None = None,
+             spawn_level: int = 0) -> dict:
+    """Roll the checkpoint's policy out for ``seconds``; returns the metrics dict of ``rma eval``."""
+    if seconds <= 0:
+        raise RMAError(f"--seconds {seconds}: must be > 0")
+    env, policy, ckpt = prepare(ckpt_path, backend, spec_path, num_envs, device, seed, commands, spawn_level)
+    env.reset()
+    env.stats.reset()
+    steps = max(1, int(math.ceil(seconds / env.dt)))
+    for _ in range(steps):
+        env.step(policy(env))
+    result = env.stats.read(env.dt, bool(env.speed_command), include_running=True)
+    result.update(num_envs=env.num_envs, seconds=steps * env.dt, backend=backend, spec=spec_path,
+                  checkpoint=ckpt_path, kind=ckpt["kind"], iteration=int(ckpt["iteration"]),
+                  nonfinite_resets=int(getattr(env.backend, "num_nonfinite_resets", 0)),
+                  commands=dict(commands or {}), spawn_level=spawn_level)
+    return result
+
+
+def format_table(result: dict) -> str:
+    """A two-column text table of the headline metrics and the per-term episode rewards."""
+    rows = [(k, result[k]) for k in ("kind", "backend", "spec", "num_envs", "seconds", "episodes", "falls",
+                                      "fall_rate", "forward_speed", "tracking_error", "max_terrain_level",
+                                      "mean_terrain_level", "total_climb_height", "episode_reward")]
+    rows += [(f"reward/{k}", v) for k, v in result["reward_terms"].items()]
+
+    def fmt(v):
+        if v is None:
+            return "-"
+        return f"{v:.4f}" if isinstance(v, float) else str(v)
+
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {fmt(v)}" for k, v in rows)

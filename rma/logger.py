@@ -1,0 +1,107 @@
+"""Run directory: resolved config, TensorBoard scalars, a CSV row per iteration, a one-line progress bar.
+
+Layout of ``<run-dir>``::
+
+    config.yaml, config.json   resolved TrainConfig (``--resume`` reads config.json)
+    metrics.csv                one row per iteration (columns fixed by the first row)
+    tb/                        TensorBoard event files (same scalars as the CSV)
+    checkpoints/latest.pt      newest checkpoint (resume point); model_<iteration>.pt kept every save_interval
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import sys
+
+import yaml
+
+
+def flat_row(iteration: int, metrics: dict) -> dict:
+    """Flatten nested metric dicts (``reward_terms``) into ``term/<name>`` columns; None becomes ''."""
+    row = {"iteration": iteration}
+    for key, value in metrics.items():
+        if isinstance(value, dict):
+            for sub, v in value.items():
+                row[f"term/{sub}"] = "" if v is None else v
+        else:
+            row[key] = "" if value is None else value
+    return row
+
+
+class RunLogger:
+    """Writes the run directory on the main rank; a silent no-op elsewhere (``enabled=False``)."""
+
+    def __init__(self, run_dir: str, enabled: bool = True, total: int = 0, start: int = 0, quiet: bool = False):
+        self.run_dir, self.enabled, self.quiet = run_dir, enabled, quiet
+        self.total, self.start = total, start
+        self._writer = None
+        self._columns: list[str] | None = None
+        if not enabled:
+            return
+        os.makedirs(os.path.join(run_dir, "checkpoints"), exist_ok=True)
+        csv_path = self.csv_path
+        if os.path.isfile(csv_path) and os.path.getsize(csv_path) > 0:
+            with open(csv_path, newline="") as fh:
+                self._columns = next(csv.reader(fh), None)
+
+    @property
+    def csv_path(self) -> str:
+        """``<run-dir>/metrics.csv``."""
+        return os.path.join(self.run_dir, "metrics.csv")
+
+    def write_config(self, config: dict) -> None:
+        """``config.yaml`` and ``config.json`` (atomically)."""
+        if not self.enabled:
+            return
+        for name, text in (("config.yaml", yaml.safe_dump(config, sort_keys=False)),
+                           ("config.json", json.dumps(config, indent=2))):
+            tmp = os.path.join(self.run_dir, f".{name}.tmp")
+            with open(tmp, "w") as fh:
+                fh.write(text)
+            os.replace(tmp, os.path.join(self.run_dir, name))
+
+    def log(self, iteration: int, metrics: dict) -> None:
+        """Append a CSV row, write TensorBoard scalars, print the progress line."""
+        if not self.enabled:
+            return
+        row = flat_row(iteration, metrics)
+        if self._columns is None:
+            self._columns = list(row)
+            with open(self.csv_path, "w", newline="") as fh:
+                csv.writer(fh).writerow(self._columns)
+        with open(self.csv_path, "a", newline="") as fh:
+            csv.writer(fh).writerow([row.get(c, "") for c in self._columns])
+        writer = self._tensorboard()
+        for key, value in row.items():
+            if key != "iteration" and isinstance(value, (int, float)):
+                writer.add_scalar(key if "/" in key else f"train/{key}", value, iteration)
+        if not self.quiet:
+            self._progress(iteration, metrics)
+
+    def _tensorboard(self):
+        if self._writer is None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._writer = SummaryWriter(os.path.join(self.run_dir, "tb"))
+        return self._writer
+
+    def _progress(self, iteration: int, m: dict) -> None:
+        done = iteration + 1
+        width = 24
+        filled = int(width * done / max(self.total, 1))
+        bar = "#" * filled + "." * (width - filled)
+        parts = [f"[{bar}] {done}/{self.total}", f"{m.get('steps_per_s', 0):,.0f} steps/s"]
+        for key, fmt in (("mean_reward", "rew/step {:.4f}"), ("episode_reward", "ep_rew {:.2f}"),
+                         ("fall_rate", "fall {:.1%}"), ("forward_speed", "speed {:.2f}"),
+                         ("latent_mse", "latent_mse {:.4f}")):
+            if m.get(key) is not None:
+                parts.append(fmt.format(m[key]))
+        end = "\n" if not sys.stdout.isatty() or done >= self.total else "\r"
+        print("  ".join(parts), end=end, flush=True)
+
+    def close(self) -> None:
+        """Flush TensorBoard."""
+        if self._writer is not None:
+            self._writer.close()

@@ -1,0 +1,86 @@
+"""Episode and locomotion metrics, accumulated on the device and read once per iteration / eval.
+
+Definitions (the same in training logs and ``rma eval``):
+
+* ``fall_rate``: episodes that ended by a spec termination (not a time-out)
+  divided by episodes counted.  During training, episodes counted = episodes
+  ended; in eval (``include_running=True``) the episodes still running when
+  the window closes count too (they did not fall), so it is a fall probability.
+* ``forward_speed``: mean body-frame velocity along ``env.forward_axis`` (body
+  z in the bipedal stance) over every env step.
+* ``tracking_error``: mean ``|forward speed - speed command|`` over every env
+  step (``None`` when the spec has no command to track).
+* ``max_terrain_level`` / ``mean_terrain_level``: per env, the highest
+  ``terrain_level`` it reached during the window; max and mean over envs.
+* ``total_climb_height``: mean over envs of that highest level times
+  ``height_interval`` (m climbed above the pit floor, stair heights only).
+* ``reward_terms``: mean episode sum of each reward term (already ``* dt``)
+  over the episodes that ended; ``episode_reward`` the mean of their totals.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+class EpisodeStats:
+    """Masked sums on the device; :meth:`read` does the only host transfer."""
+
+    def __init__(self, num_envs: int, term_names: list[str], device):
+        self.term_names = list(term_names)
+        self.num_envs, self.device = num_envs, device
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero every accumulator (start of a logging window)."""
+        z = torch.zeros((), device=self.device)
+        self.ended, self.falls, self.time_outs = z.clone(), z.clone(), z.clone()
+        self.ep_reward, self.ep_length = z.clone(), z.clone()
+        self.ep_terms = torch.zeros(len(self.term_names), device=self.device)
+        self.steps, self.speed, self.track = z.clone(), z.clone(), z.clone()
+        self.window_level = torch.zeros(self.num_envs, device=self.device)
+        self.window_climb = torch.zeros(self.num_envs, device=self.device)
+
+    def record_step(self, speed, track_err, level, height_interval) -> None:
+        """Per-step quantities of every env (speed, |speed - command|, terrain level)."""
+        self.steps += speed.shape[0]
+        self.speed += speed.sum()
+        if track_err is not None:
+            self.track += track_err.sum()
+        self.window_level = torch.maximum(self.window_level, level)
+        self.window_climb = torch.maximum(self.window_climb, level * height_interval)
+
+    def record_episodes(self, done, fell, timed_out, ep_reward, ep_length, ep_terms) -> None:
+        """Episodes ending this step: ``done``/``fell``/``timed_out`` are (N,) bools, sums are per env."""
+        d = done.float()
+        self.ended += d.sum()
+        self.falls += fell.float().sum()
+        self.time_outs += timed_out.float().sum()
+        self.ep_reward += (ep_reward * d).sum()
+        self.ep_length += (ep_length * d).sum()
+        self.ep_terms += (ep_terms * d[:, None]).sum(0)
+
+    def read(self, dt: float, has_command: bool, include_running: bool = False) -> dict:
+        """All metrics as Python numbers (one device-to-host transfer)."""
+        packed = torch.cat([torch.stack([self.ended, self.falls, self.time_outs, self.ep_reward, self.ep_length,
+                                         self.steps, self.speed, self.track,
+                                         self.window_level.max(), self.window_level.mean(),
+                                         self.window_climb.mean()]), self.ep_terms]).tolist()
+        ended, falls, time_outs, ep_reward, ep_length, steps, speed, track, lmax, lmean, climb = packed[:11]
+        counted = ended + (self.num_envs if include_running else 0)
+        per_ep = max(ended, 1.0)
+        return {
+            "episodes": int(ended),
+            "falls": int(falls),
+            "time_outs": int(time_outs),
+            "fall_rate": falls / counted if counted else 0.0,
+            "episode_reward": ep_reward / per_ep if ended else None,
+            "episode_length_s": ep_length * dt / per_ep if ended else None,
+            "forward_speed": speed / max(steps, 1.0),
+            "tracking_error": track / max(steps, 1.0) if has_command else None,
+            "max_terrain_level": lmax,
+            "mean_terrain_level": lmean,
+            "total_climb_height": climb,
+            "reward_terms": {n: v / per_ep for n, v in zip(self.term_names, packed[11:], strict=True)}
+            if ended else {n: None for n in self.term_names},
+        }

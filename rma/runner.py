@@ -1,0 +1,166 @@
+"""The training loop shared by both RMA phases, and the phase-1 (teacher, PPO) runner.
+
+:class:`Loop` owns what every run needs: the iteration counter, steps/s,
+logging, checkpoints every ``save_interval`` iterations or ``save_minutes`` of
+wall time (atomic, ``checkpoints/latest.pt``), and the ``max_minutes`` stop.
+A killed run loses at most one checkpoint interval; ``--resume`` restores
+networks, normalisers, optimiser, learning rate, RNG states and the iteration
+count from ``latest.pt``.  (Backend simulators cannot be snapshotted, so a
+resumed run re-spawns its envs and re-seeds the backend with
+``seed + iteration``; the trainer's own RNG continues exactly.)
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import torch
+
+from rma import checkpoint
+from rma.config import TrainConfig, to_dict
+from rma.distributed import Dist, broadcast_module
+from rma.env import RMAEnv
+from rma.logger import RunLogger
+from rma.models import ActorCritic
+from rma.normalizer import RunningNormalizer
+from rma.ppo import PPO
+
+
+class Loop:
+    """Iterations, timing, logging and checkpointing; subclasses implement one training iteration."""
+
+    kind = ""
+
+    def __init__(self, cfg: TrainConfig, env: RMAEnv, dist: Dist, logger: RunLogger, t_start: float):
+        self.cfg, self.env, self.dist, self.logger = cfg, env, dist, logger
+        self.t_start = t_start
+        self.iteration = 0
+        self.total_steps = 0
+        self.device = env.device
+
+    @property
+    def latest_path(self) -> str:
+        """``<run-dir>/checkpoints/latest.pt``."""
+        return os.path.join(self.cfg.run_dir, "checkpoints", "latest.pt")
+
+    def learn(self) -> dict:
+        """Train until ``cfg.iterations`` (total, counting resumed ones) or ``max_minutes``; returns last metrics."""
+        cfg = self.cfg
+        metrics: dict = {}
+        last_save = time.time()
+        steps_per_iter = self.env.num_envs * self.steps_per_env * self.dist.world_size
+        while self.iteration < cfg.iterations:
+            t0 = time.time()
+            metrics = self.train_iteration()
+            took = time.time() - t0
+            self.iteration += 1
+            self.total_steps += steps_per_iter
+            metrics.update(steps=self.total_steps, wall_s=round(time.time() - self.t_start, 2),
+                           steps_per_s=steps_per_iter / max(took, 1e-9))
+            self.logger.log(self.iteration - 1, metrics)
+            elapsed = time.time() - self.t_start
+            # stop if the next iteration (and a checkpoint) would not fit in the allowed wall time
+            stop = cfg.max_minutes > 0 and elapsed + 1.5 * took > cfg.max_minutes * 60
+            keep = self.iteration % cfg.save_interval == 0
+            due = keep or time.time() - last_save > cfg.save_minutes * 60
+            if due or stop or self.iteration >= cfg.iterations:
+                self.save(keep=keep)
+                last_save = time.time()
+            if stop:
+                if self.dist.is_main:
+                    print(f"rma: stopping after {elapsed / 60:.1f} min (--max-minutes {cfg.max_minutes}); "
+                          f"resume with --resume {cfg.run_dir}", flush=True)
+                break
+        self.logger.close()
+        return metrics
+
+    def save(self, keep: bool = False) -> None:
+        """Write ``latest.pt`` (and ``model_<iteration>.pt`` when ``keep``) on the main rank."""
+        if not self.dist.is_main:
+            return
+        payload = {"kind": self.kind, "iteration": self.iteration, "total_steps": self.total_steps,
+                   "config": to_dict(self.cfg), "obs_dim": self.env.obs_dim, "factor_dim": self.env.factor_dim,
+                   "num_actions": 12, "commands": self.env.command_names, "spec_name": self.env.spec.name,
+                   "rng": checkpoint.rng_state(), "env_rng": self.env.generator.get_state(), **self.payload()}
+        checkpoint.save(self.latest_path, payload)
+        if keep:
+            checkpoint.save(os.path.join(self.cfg.run_dir, "checkpoints", f"model_{self.iteration}.pt"), payload)
+
+    def restore_common(self, ckpt: dict) -> None:
+        """Iteration count and RNG states from a checkpoint."""
+        self.iteration = int(ckpt["iteration"])
+        self.total_steps = int(ckpt.get("total_steps", 0))
+        checkpoint.set_rng_state(ckpt["rng"])
+        if "env_rng" in ckpt:
+            self.env.generator.set_state(ckpt["env_rng"])
+
+    # subclasses
+    steps_per_env = 1
+
+    def train_iteration(self) -> dict:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def payload(self) -> dict:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class TeacherRunner(Loop):
+    """RMA phase 1: PPO on pi(x, a, mu(e)) with running normalisation of x and e."""
+
+    kind = "teacher"
+
+    def __init__(self, cfg: TrainConfig, env: RMAEnv, dist: Dist, logger: RunLogger, t_start: float):
+        super().__init__(cfg, env, dist, logger, t_start)
+        dev = self.device
+        self.model = ActorCritic(env.obs_dim, env.factor_dim, 12, cfg.model).to(dev)
+        broadcast_module(self.model, dist)
+        self.obs_norm = RunningNormalizer(env.obs_dim, clip=cfg.env.clip_obs).to(dev)
+        self.factor_norm = RunningNormalizer(env.factor_dim, clip=cfg.env.clip_obs).to(dev)
+        self.ppo = PPO(self.model, cfg.ppo, env.num_envs, env.obs_dim, env.factor_dim, 12, dev)
+        self.steps_per_env = cfg.ppo.num_steps_per_env
+        self.obs: torch.Tensor | None = None
+        self.factors: torch.Tensor | None = None
+
+    def restore(self, ckpt: dict) -> None:
+        """Continue from a teacher checkpoint (``--resume``)."""
+        self.model.load_state_dict(ckpt["model"])
+        self.obs_norm.load_state_dict(ckpt["obs_normalizer"])
+        self.factor_norm.load_state_dict(ckpt["factor_normalizer"])
+        self.ppo.load_state_dict(ckpt["optimizer"])
+        self.restore_common(ckpt)
+
+    def payload(self) -> dict:
+        """Teacher-specific checkpoint entries."""
+        return {"model": self.model.state_dict(), "obs_normalizer": self.obs_norm.state_dict(),
+                "factor_normalizer": self.factor_norm.state_dict(), "optimizer": self.ppo.state_dict()}
+
+    def _normalise(self, obs: torch.Tensor, factors: torch.Tensor, update: bool):
+        if update:
+            self.obs_norm.update(obs)
+            self.factor_norm.update(factors)
+        return self.obs_norm(obs), self.factor_norm(factors)
+
+    def train_iteration(self) -> dict:
+        """One rollout of ``num_steps_per_env`` steps, then the PPO update; returns the iteration's metrics."""
+        env = self.env
+        if self.obs is None:
+            self.obs, self.factors = env.reset()
+        env.stats.reset()
+        reward_sum = torch.zeros((), device=self.device)
+        self.model.train()
+        with torch.no_grad():
+            for _ in range(self.steps_per_env):
+                obs_n, fac_n = self._normalise(self.obs, self.factors, update=True)
+                actions = self.ppo.act(obs_n, fac_n)
+                step = env.step(actions)
+                self.ppo.process_env_step(step.rewards, step.dones, step.time_outs)
+                reward_sum += step.rewards.sum()
+                self.obs, self.factors = step.obs, step.factors
+            self.ppo.compute_returns(*self._normalise(self.obs, self.factors, update=False))
+        losses = self.ppo.update()
+        metrics = env.stats.read(env.dt, bool(env.speed_command))
+        metrics["mean_reward"] = float(reward_sum) / (env.num_envs * self.steps_per_env)
+        metrics.update({k: float(v) for k, v in losses.items()})
+        metrics["nonfinite_resets"] = int(getattr(env.backend, "num_nonfinite_resets", 0))
+        return metrics

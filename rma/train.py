@@ -1,0 +1,97 @@
+"""``rma train``: resolve the config (flags, ``--set``, or a run to resume), build the env, run a phase."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import torch
+
+from rma import checkpoint
+from rma.build import load_spec, make_env
+from rma.config import TrainConfig, apply_overrides, default_device, default_num_envs, from_dict, to_dict
+from rma.distributed import init, rank_device, shutdown
+from rma.errors import RMAError
+from rma.logger import RunLogger
+
+# flags copied into the config when given; on --resume they override the stored run config
+_FLAGS = ("backend", "spec", "phase", "teacher", "num_envs", "iterations", "seed", "device", "max_minutes",
+          "save_interval")
+
+
+def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> TrainConfig:
+    """The run's :class:`TrainConfig`: the stored one when resuming, else defaults; then flags, then ``--set``."""
+    if resume:
+        path = os.path.join(resume, "config.json")
+        if not os.path.isfile(path):
+            raise RMAError(f"--resume {resume}: no config.json (not an rma run directory)")
+        with open(path) as fh:
+            cfg = from_dict(json.load(fh))
+        cfg.run_dir = resume
+    else:
+        cfg = TrainConfig()
+    for key in _FLAGS:
+        if flags.get(key) is not None:
+            setattr(cfg, key, flags[key])
+    if flags.get("run_dir") and not resume:
+        cfg.run_dir = flags["run_dir"]
+    apply_overrides(cfg, overrides)
+    if cfg.phase not in ("teacher", "student"):
+        raise RMAError(f"--phase {cfg.phase!r}: choose teacher or student")
+    if cfg.phase == "student" and not cfg.teacher and not resume:
+        raise RMAError("--phase student needs --teacher CKPT (a teacher checkpoint)")
+    if cfg.iterations < 1 or cfg.save_interval < 1:
+        raise RMAError("--iterations and save_interval must be >= 1")
+    cfg.device = cfg.device or default_device(cfg.backend)
+    if cfg.device.startswith("cuda") and not torch.cuda.is_available():
+        raise RMAError(f"--device {cfg.device}: no CUDA device visible to torch")
+    cfg.num_envs = cfg.num_envs or default_num_envs(cfg.backend, cfg.device)
+    if cfg.num_envs < 1:
+        raise RMAError(f"--num-envs {cfg.num_envs}: must be >= 1")
+    if not cfg.run_dir:
+        stem = os.path.splitext(os.path.basename(cfg.spec))[0] or "run"
+        cfg.run_dir = os.path.join("runs", f"{stem}-{cfg.phase}-{time.strftime('%Y%m%d-%H%M%S')}")
+    return cfg
+
+
+def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = False) -> dict:
+    """Run ``rma train``; returns the last iteration's metrics (rank 0's)."""
+    t_start = time.time()
+    cfg = resolve_config(flags, overrides, resume)
+    dist = init(cfg.device)
+    try:
+        device = rank_device(cfg.device, dist)
+        spec, compiled = load_spec(cfg.spec)
+        ckpt = None
+        if resume:
+            ckpt = checkpoint.load(os.path.join(resume, "checkpoints", "latest.pt"))
+            if ckpt["kind"] != cfg.phase:
+                raise RMAError(f"--resume {resume}: holds a {ckpt['kind']} checkpoint, config says {cfg.phase}")
+        start = int(ckpt["iteration"]) if ckpt else 0
+        seed = cfg.seed + 10007 * dist.rank + start  # each rank (and each resumed segment) its own stream
+        torch.manual_seed(seed)
+        env = make_env(cfg.backend, spec, compiled, cfg.num_envs, seed, device, cfg.env)
+        logger = RunLogger(cfg.run_dir, enabled=dist.is_main, total=cfg.iterations, start=start, quiet=quiet)
+        logger.write_config(to_dict(cfg))
+        if cfg.phase == "teacher":
+            from rma.runner import TeacherRunner
+
+            runner = TeacherRunner(cfg, env, dist, logger, t_start)
+        else:
+            from rma.student import StudentRunner
+
+            teacher = ckpt if ckpt else checkpoint.load(cfg.teacher)
+            runner = StudentRunner(cfg, env, dist, logger, t_start, teacher, cfg.teacher)
+        if ckpt:
+            runner.restore(ckpt)
+            if dist.world_size > 1:  # ranks must not share one restored stream
+                torch.manual_seed(seed)
+        if dist.is_main and not quiet:
+            print(f"rma: {cfg.phase} on {cfg.backend} ({device}), {cfg.num_envs} envs x {dist.world_size} "
+                  f"rank(s), iterations {runner.iteration} -> {cfg.iterations}, run dir {cfg.run_dir}", flush=True)
+        metrics = runner.learn()
+        metrics["iteration"] = runner.iteration
+        return metrics
+    finally:
+        shutdown(dist)
