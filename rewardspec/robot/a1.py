@@ -68,6 +68,21 @@ FOOT_RADIUS = 0.02
 STAND_CLEARANCE = 0.01
 """m, gap left under the lowest foot by :func:`standing_height`."""
 
+CONTACT_TOL = 0.002
+"""m, a probe within this distance of the terrain surface counts as touching (geometric contacts)."""
+
+TRUNK_HALF_EXTENTS = (0.1335, 0.097, 0.057)
+"""m, half-sizes of the URDF's trunk collision box; its 8 corners are the trunk's contact probes."""
+
+THIGH_PROBES = (((0.0, 0.0, -0.1), 0.017),)
+"""Thigh contact probes ``(point in the thigh frame, radius)``: the thigh box centre.  The knee
+(calf origin, radius 0.017) is probed as part of the thigh too."""
+
+CALF_PROBES = (((0.0, 0.0, -0.1), 0.008),)
+"""Calf contact probes: the calf box centre (its lower end is the foot, which may touch)."""
+
+KNEE_RADIUS = 0.017
+
 CONTACT_MODES = ("feet", "all")
 FLOOR_GEOM = "floor"
 

@@ -1,0 +1,319 @@
+"""Helpers shared by the backends: PD law, env factors, initial states, curriculum, derived state fields.
+
+Array functions take an array module ``xp`` (numpy, torch or jax.numpy), so
+every backend computes the PD torques and every derived field of the state
+schema with the *same* formulas from its engine's raw root/joint state.
+Sampling uses a ``numpy.random.Generator`` so equal seeds draw equal numbers in
+every backend.  Only numpy is imported here.
+
+Contacts are geometric, identical in every engine (documented in the schema):
+
+* ``foot_contact[leg]`` = foot sphere centre within ``FOOT_RADIUS + CONTACT_TOL``
+  of the terrain surface under it;
+* ``undesired_contacts`` = number of bodies among trunk, 4 thighs, 4 calves with
+  a probe point (trunk box corners; thigh centre and knee; calf centre) within
+  its radius + ``CONTACT_TOL`` of the terrain under that point.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from rewardspec import terrain as terrain_geometry
+from rewardspec.robot import a1
+from rewardspec.robot.kinematics import leg_points_local, quat_rotate, quat_rotate_inverse, to_world
+from rewardspec.state import ENV_FACTOR_NAMES, JOINT_NAMES, NUM_ENV_FACTORS, NUM_LEGS
+
+FRICTION = ENV_FACTOR_NAMES.index("friction")
+PAYLOAD = ENV_FACTOR_NAMES.index("payload")
+COM = slice(ENV_FACTOR_NAMES.index("com_x"), ENV_FACTOR_NAMES.index("com_z") + 1)
+MOTOR_STRENGTH = slice(ENV_FACTOR_NAMES.index(f"motor_strength_{JOINT_NAMES[0]}"), COM.stop + len(JOINT_NAMES))
+KP_FACTOR = ENV_FACTOR_NAMES.index("kp_factor")
+KD_FACTOR = ENV_FACTOR_NAMES.index("kd_factor")
+
+EXPLODE_QVEL = 1e3
+"""|qvel| above this (or any non-finite qpos/qvel) resets the env and counts a non-finite reset."""
+
+__all__ = [
+    "COM",
+    "EXPLODE_QVEL",
+    "FRICTION",
+    "KD_FACTOR",
+    "KP_FACTOR",
+    "MOTOR_STRENGTH",
+    "PAYLOAD",
+    "InitState",
+    "canonical_state",
+    "check_control",
+    "check_randomization",
+    "curriculum_update",
+    "nonfinite_envs",
+    "pd_torques",
+    "quat_mul",
+    "quat_rotate",
+    "quat_rotate_inverse",
+    "randomization_is_trivial",
+    "sample_env_factors",
+    "sample_init_state",
+    "sample_spawn_levels",
+    "yaw_quat",
+]
+
+
+# --------------------------------------------------------------------------- checks
+
+
+def check_control(control) -> None:
+    """Raise a one-line ``ValueError`` naming the bad ``control`` field."""
+    for name in ("sim_dt", "kp", "action_scale", "clip_actions", "torque_limit"):
+        if not getattr(control, name) > 0:
+            raise ValueError(f"control.{name} must be > 0, got {getattr(control, name)}")
+    if control.kd < 0:
+        raise ValueError(f"control.kd must be >= 0, got {control.kd}")
+    if int(control.decimation) != control.decimation or control.decimation < 1:
+        raise ValueError(f"control.decimation must be an integer >= 1, got {control.decimation}")
+
+
+_RANGES = ("friction", "payload", "com_offset", "motor_strength", "kp_factor", "kd_factor")
+
+
+def check_randomization(rand) -> None:
+    """Raise a one-line ``ValueError`` for an empty or unphysical ``randomization`` range."""
+    for name in _RANGES:
+        lo, hi = getattr(rand, name)
+        if not lo <= hi:
+            raise ValueError(f"randomization.{name}: low {lo} > high {hi}")
+    for name in ("friction", "motor_strength", "kp_factor"):
+        if getattr(rand, name)[0] <= 0:
+            raise ValueError(f"randomization.{name} must be > 0, got {getattr(rand, name)}")
+    if rand.kd_factor[0] < 0:
+        raise ValueError(f"randomization.kd_factor must be >= 0, got {rand.kd_factor}")
+    trunk_mass = a1.urdf().links[a1.TRUNK_BODY].mass
+    if trunk_mass + rand.payload[0] <= 0:
+        raise ValueError(f"randomization.payload {rand.payload} would make the trunk mass ({trunk_mass} kg) <= 0")
+
+
+def randomization_is_trivial(rand) -> bool:
+    """True when no range changes the model (friction, payload, CoM): one shared model suffices."""
+    return rand.friction[0] == rand.friction[1] == 1.0 and rand.payload == (0.0, 0.0) and rand.com_offset == (0.0, 0.0)
+
+
+# --------------------------------------------------------------------------- PD law
+
+
+def pd_torques(xp, actions, dof_pos, dof_vel, default_dof_pos, control, env_factors):
+    """The PD law of every backend, per physics step (all arrays ``(N, 12)``, ``env_factors`` ``(N, 19)``).
+
+    ``tau = clip(ms * (kp*kp_f * (action_scale*clip(a) + q0 - q) - kd*kd_f * qd), +-torque_limit)``
+    """
+    a = xp.clip(actions, -control.clip_actions, control.clip_actions)
+    target = control.action_scale * a + default_dof_pos
+    kp = control.kp * env_factors[:, KP_FACTOR : KP_FACTOR + 1]
+    kd = control.kd * env_factors[:, KD_FACTOR : KD_FACTOR + 1]
+    tau = env_factors[:, MOTOR_STRENGTH] * (kp * (target - dof_pos) - kd * dof_vel)
+    return xp.clip(tau, -control.torque_limit, control.torque_limit)
+
+
+# --------------------------------------------------------------------------- sampling
+
+
+def sample_env_factors(rng: np.random.Generator, rand, terrain, n: int) -> np.ndarray:
+    """RMA env factors ``(n, 19)`` float64, layout :data:`rewardspec.state.ENV_FACTOR_NAMES`.
+
+    friction = terrain.friction * U(randomization.friction); the rest are drawn
+    directly from their ranges (motor strength per joint, CoM offset per axis).
+    """
+    f = np.empty((n, NUM_ENV_FACTORS))
+    f[:, FRICTION] = terrain.friction * rng.uniform(*rand.friction, size=n)
+    f[:, PAYLOAD] = rng.uniform(*rand.payload, size=n)
+    f[:, COM] = rng.uniform(*rand.com_offset, size=(n, 3))
+    f[:, MOTOR_STRENGTH] = rng.uniform(*rand.motor_strength, size=(n, len(JOINT_NAMES)))
+    f[:, KP_FACTOR] = rng.uniform(*rand.kp_factor, size=n)
+    f[:, KD_FACTOR] = rng.uniform(*rand.kd_factor, size=n)
+    return f
+
+
+def sample_spawn_levels(rng: np.random.Generator, terrain, n: int) -> np.ndarray:
+    """Initial curriculum rings, uniform integers in ``[0, terrain.max_init_level]`` (0 on a plane)."""
+    top = int(terrain.max_init_level) if terrain.type == "pit_stairs" else 0
+    return rng.integers(0, top + 1, size=n).astype(np.int64)
+
+
+class InitState(NamedTuple):
+    """Sampled reset states, float64 numpy: pos/quat (wxyz)/lin vel (world)/ang vel (world), joints."""
+
+    pos: np.ndarray
+    quat: np.ndarray
+    lin_vel: np.ndarray
+    ang_vel: np.ndarray
+    dof_pos: np.ndarray
+    dof_vel: np.ndarray
+
+
+def quat_mul(xp, a, b):
+    """Hamilton product ``a * b`` of wxyz quaternions (``(..., 4)``)."""
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return xp.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def yaw_quat(xp, yaw):
+    """Quaternions (wxyz) of rotations by ``yaw`` about world z."""
+    zero = yaw * 0.0
+    return xp.stack([xp.cos(0.5 * yaw), zero, zero, xp.sin(0.5 * yaw)], axis=-1)
+
+
+def sample_init_state(rng: np.random.Generator, init, terrain, spawn_level) -> InitState:
+    """Reset states for envs spawning on rings ``spawn_level`` (``(n,)`` ints).
+
+    xy: on a plane ``init.base_pos`` xy; on ``pit_stairs`` a random point of the
+    ring's tread (:func:`rewardspec.terrain.spawn_xy`) plus ``init.base_pos`` xy;
+    then ``+- base_pos_noise``.  z: ``init.base_pos`` z or the FK standing height,
+    above the terrain there.  Orientation: ``init.base_quat_wxyz`` turned about
+    world z by ``+- base_yaw_noise`` (a uniform random yaw on ``pit_stairs``).
+    Velocities ``+- base_vel_noise`` per component; joints ``+- dof_pos_noise``.
+    """
+    level = np.asarray(spawn_level, dtype=np.float64)
+    n = level.shape[0]
+    xy = np.zeros((n, 2))
+    if terrain.type == "pit_stairs":
+        x, y = terrain_geometry.spawn_xy(np, level, rng.uniform(size=n), rng.uniform(size=n), terrain)
+        xy = np.stack([x, y], axis=-1)
+        yaw = rng.uniform(-np.pi, np.pi, size=n)
+    else:
+        yaw = rng.uniform(-1.0, 1.0, size=n) * init.base_yaw_noise
+    xy = xy + np.asarray(init.base_pos[:2], dtype=np.float64) + rng.uniform(-1, 1, (n, 2)) * init.base_pos_noise
+    z = a1.initial_base_z(init) + terrain_geometry.height_at(np, xy[:, 0], xy[:, 1], terrain)
+    base_q = np.broadcast_to(a1.normalized_quat(init.base_quat_wxyz), (n, 4))
+    quat = quat_mul(np, yaw_quat(np, yaw), base_q)
+    vel = rng.uniform(-1, 1, (n, 6)) * init.base_vel_noise
+    dof = a1.default_dof_pos(init)[None] + rng.uniform(-1, 1, (n, len(JOINT_NAMES))) * init.dof_pos_noise
+    return InitState(
+        np.concatenate([xy, z[:, None]], axis=-1), quat, vel[:, :3], vel[:, 3:], dof, np.zeros_like(dof)
+    )
+
+
+# --------------------------------------------------------------------------- curriculum, faults
+
+
+def curriculum_update(xp, spawn_level, reached_level, fell, terrain):
+    """legged_gym-style ring update at the end of an episode.
+
+    Promote (``+1``) when the episode reached ``>= spawn + 2``; demote (``-1``)
+    when it fell (``fell`` true) without reaching ``spawn + 1``; clip to
+    ``[0, num_levels]``.  Arrays of one shape; returns the new spawn levels.
+    """
+    top = terrain_geometry.num_levels(terrain)
+    up = reached_level >= spawn_level + 2
+    down = fell & (reached_level < spawn_level + 1)
+    new = xp.where(up, spawn_level + 1, xp.where(down, spawn_level - 1, spawn_level))
+    return xp.clip(new, 0, top)
+
+
+def nonfinite_envs(qpos: np.ndarray, qvel: np.ndarray, limit: float = EXPLODE_QVEL) -> np.ndarray:
+    """Boolean ``(N,)``: envs whose ``qpos``/``qvel`` are non-finite or ``|qvel| > limit``."""
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(qpos).all(axis=1) | ~np.isfinite(qvel).all(axis=1)
+        return bad | (np.abs(np.nan_to_num(qvel, nan=0.0)) > limit).any(axis=1)
+
+
+# --------------------------------------------------------------------------- derived state
+
+
+def _height_above(xp, points, terrain):
+    return points[..., 2] - terrain_geometry.height_at(xp, points[..., 0], points[..., 1], terrain)
+
+
+def _trunk_corners():
+    hx, hy, hz = a1.TRUNK_HALF_EXTENTS
+    return [(sx * hx, sy * hy, sz * hz) for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+
+
+def canonical_state(
+    xp,
+    terrain,
+    *,
+    base_pos,
+    base_quat,
+    base_lin_vel,
+    base_ang_vel,
+    dof_pos,
+    dof_vel,
+    default_dof_pos,
+    torques,
+    actions,
+    last_actions,
+):
+    """Every :data:`rewardspec.state.FIELDS` entry from the raw root/joint state (float32 arrays in, same out).
+
+    ``base_pos`` is relative to the env origin (the terrain's frame); the
+    velocities are already in the body frame; joint arrays are canonical order.
+    """
+    n = base_pos.shape[0]
+    tol = a1.CONTACT_TOL
+    local = []  # trunk-frame points: per leg knee, foot, thigh probes, calf probes
+    for leg in range(NUM_LEGS):
+        local += leg_points_local(
+            xp, dof_pos, leg, [p for p, _ in a1.THIGH_PROBES], [p for p, _ in a1.CALF_PROBES]
+        )
+    corners = xp.stack([base_pos[:, 0] * 0.0 + c for corner in _trunk_corners() for c in corner], axis=-1)
+    pts = xp.concatenate([xp.stack(local, axis=-2), corners.reshape(n, 8, 3)], axis=-2)
+    heights = _height_above(xp, to_world(xp, base_pos, base_quat, pts), terrain)  # (N, K)
+
+    per_leg = 2 + len(a1.THIGH_PROBES) + len(a1.CALF_PROBES)
+    zero = xp.abs(base_pos[:, 0]) * 0.0  # +0.0 with the input's dtype/device
+    one = zero + 1.0
+    foot_height = heights[:, 1 : per_leg * NUM_LEGS : per_leg]
+    undesired = zero
+    for leg in range(NUM_LEGS):
+        h = heights[:, per_leg * leg : per_leg * (leg + 1)]
+        thigh = h[:, 0] < a1.KNEE_RADIUS + tol
+        for i, (_, r) in enumerate(a1.THIGH_PROBES):
+            thigh = thigh | (h[:, 2 + i] < r + tol)
+        calf = zero > 0.0  # all False
+        for i, (_, r) in enumerate(a1.CALF_PROBES):
+            calf = calf | (h[:, 2 + len(a1.THIGH_PROBES) + i] < r + tol)
+        undesired = undesired + xp.where(thigh, one, zero) + xp.where(calf, one, zero)
+    trunk = xp.amin(heights[:, per_leg * NUM_LEGS :], axis=-1) < tol
+    undesired = undesired + xp.where(trunk, one, zero)
+
+    gravity = xp.stack([zero, zero, zero - 1.0], axis=-1)
+    return {
+        "base_pos": base_pos,
+        "base_quat": base_quat,
+        "base_lin_vel": base_lin_vel,
+        "base_ang_vel": base_ang_vel,
+        "projected_gravity": quat_rotate_inverse(xp, base_quat, gravity),
+        "base_height": _height_above(xp, base_pos, terrain),
+        "dof_pos": dof_pos,
+        "dof_vel": dof_vel,
+        "default_dof_pos": default_dof_pos,
+        "torques": torques,
+        "actions": actions,
+        "last_actions": last_actions,
+        "foot_contact": xp.where(foot_height < a1.FOOT_RADIUS + tol, one[:, None], zero[:, None]),
+        "foot_height": foot_height,
+        "undesired_contacts": undesired,
+        "terrain_level": terrain_geometry.level_at(xp, base_pos[:, 0], base_pos[:, 1], terrain),
+        "height_interval": zero + terrain_geometry.height_interval(terrain),
+    }
+
+
+def world_to_body(xp, base_quat, v_world):
+    """World-frame vectors to the trunk frame (velocities for ``base_lin_vel`` / ``base_ang_vel``)."""
+    return quat_rotate_inverse(xp, base_quat, v_world)
+
+
+def body_to_world(xp, base_quat, v_body):
+    """Trunk-frame vectors to the world frame."""
+    return quat_rotate(xp, base_quat, v_body)
