@@ -12,13 +12,13 @@ BACKEND_NAMES = ("mjx", "torch_mujoco", "pybullet")
 
 def load_spec(path: str):
     """``(spec, compiled)`` for the spec file ``path``; a bad spec is an :class:`RMAError` (one line)."""
-    import rewardspec
-    from rewardspec.dsl.errors import SpecError
-
     if not path:
         raise RMAError("--spec is required (a rewardspec YAML file, e.g. specs/plain.yaml)")
     if not os.path.isfile(path):
         raise RMAError(f"spec {path}: no such file")
+    import rewardspec
+    from rewardspec.dsl.errors import SpecError
+
     try:
         spec = rewardspec.load(path)
         return spec, rewardspec.compile(spec, target="torch")
@@ -29,7 +29,6 @@ def load_spec(path: str):
 def make_env(backend_name: str, spec, compiled, num_envs: int, seed: int, device: str, cfg: EnvConfig):
     """Build ``backend_name`` for ``spec`` and wrap it in an :class:`RMAEnv` on ``device``."""
     from rewardspec.backends import BackendError, make
-
     from rma.env import RMAEnv
 
     if backend_name not in BACKEND_NAMES:

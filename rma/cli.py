@@ -36,7 +36,7 @@ def _key_values(items: list[str], flag: str) -> dict[str, float]:
 def build_parser() -> argparse.ArgumentParser:
     """The ``rma`` argument parser (three sub-commands)."""
     p = _Parser(prog="rma", description="RMA trainer for rewardspec specs on any backend.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
 
     t = sub.add_parser("train", help="train a teacher (PPO) or a student (adaptation module)")
     t.add_argument("--backend", choices=("mjx", "torch_mujoco", "pybullet"))
@@ -79,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _run(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
-    if args.command == "train":
+    if args.cmd == "train":
         from rma.train import train
 
         flags = {k: getattr(args, k) for k in ("backend", "spec", "phase", "teacher", "num_envs", "iterations",
@@ -90,7 +90,7 @@ def _run(argv: list[str] | None) -> int:
 
     device = args.device or default_device(args.backend)
     commands = _key_values(args.command, "--command")
-    if args.command == "eval":
+    if args.cmd == "eval":
         from rma.evaluate import evaluate, format_table
 
         result = evaluate(args.checkpoint, args.backend, args.spec, args.num_envs, args.seconds, device,

@@ -88,6 +88,7 @@ class RMAEnv:
         self.stats = EpisodeStats(n, self.term_names, dev)
         self._noise = self._noise_vector()
         self.state: dict[str, torch.Tensor] = {}
+        self.last_terms: dict[str, torch.Tensor] = {}
 
     # ------------------------------------------------------------------ public API
     def reset(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -113,6 +114,7 @@ class RMAEnv:
         self.episode_length += 1
         commands = self._command_dict()
         total, terms = self.compiled.reward(state, commands)
+        self.last_terms = terms  # scaled per-term values of this step (for plots)
         rewards = total * self.dt  # legged_gym: scale * dt, so a scale is a rate per second
         terminated, _ = self.compiled.terminations(state, commands)
         terminated = terminated.bool()
