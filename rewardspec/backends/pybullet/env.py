@@ -1,0 +1,279 @@
+"""The batched PyBullet backend: ``num_envs`` independent :class:`~.world.World` clients.
+
+Per policy step and env: ``decimation`` times (PD torque from the last joint
+reading -> ``setJointMotorControlArray(TORQUE_CONTROL)`` -> ``stepSimulation``
+-> ``getJointStates``), the PD law (:func:`rewardspec.backends._common.pd_torques`)
+evaluated for all envs at once in numpy.  ``state()`` reads each trunk once,
+converts PyBullet's inertial-frame base to the trunk link frame (:mod:`.frames`)
+and derives every schema field with :func:`~rewardspec.backends._common.canonical_state`
+(geometric contacts, the same formulas as the MuJoCo backends), as float32
+torch tensors cached until the next ``step``/``reset``/``set_*``.
+
+PyBullet's own foot positions and contact forces stay available for checks:
+:meth:`PyBulletBackend.engine_feet`.
+"""
+
+from __future__ import annotations
+
+import tempfile
+
+import numpy as np
+
+from rewardspec import state as schema
+from rewardspec import terrain as terrain_geometry
+from rewardspec.backends import _common
+from rewardspec.backends.pybullet import frames
+from rewardspec.backends.pybullet.world import World, strip_visuals
+from rewardspec.robot import a1
+
+
+class PyBulletBackend:
+    """``num_envs`` A1s, each in its own PyBullet ``DIRECT`` world, behind the rewardspec backend surface."""
+
+    name = "pybullet"
+
+    def __init__(self, spec, num_envs: int, seed: int = 0, device=None):
+        import torch
+
+        terrain_geometry.check(spec.terrain)
+        _common.check_control(spec.control)
+        _common.check_randomization(spec.randomization)
+        self.spec = spec
+        self.num_envs = int(num_envs)
+        self.device = torch.device("cpu" if device is None else device)
+        self._torch = torch
+        self._q0 = a1.default_dof_pos(spec.init)
+        self._rng = np.random.default_rng(seed)
+        self._tmpdir = tempfile.TemporaryDirectory(prefix="rewardspec_pybullet_")
+        with open(a1.urdf_path()) as f:
+            urdf_text = strip_visuals(f.read())
+        urdf_path = f"{self._tmpdir.name}/a1.urdf"
+        with open(urdf_path, "w") as f:
+            f.write(urdf_text)
+        boxes = terrain_geometry.boxes(spec.terrain)
+        self.worlds: list[World] = []
+        for _ in range(self.num_envs):
+            self.worlds.append(
+                World(
+                    urdf_path,
+                    urdf_text,
+                    boxes,
+                    sim_dt=float(spec.control.sim_dt),
+                    gravity=schema.GRAVITY,
+                    joint_names=a1.JOINT_NAMES_MJ,
+                    foot_links=a1.FOOT_BODIES,
+                    tmpdir=self._tmpdir.name,
+                )
+            )
+        n, j = self.num_envs, schema.NUM_JOINTS
+        self._q, self._qd = np.zeros((n, j)), np.zeros((n, j))
+        self._torques, self._actions, self._last_actions = np.zeros((n, j)), np.zeros((n, j)), np.zeros((n, j))
+        self._factors = _common.sample_env_factors(self._rng, spec.randomization, spec.terrain, n)
+        self._inertial_pos = np.zeros((n, 3))
+        self._inertial_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+        self._mj_order = None  # canonical -> MuJoCo qpos order, built on the first qpos() call
+        self.spawn_level = torch.as_tensor(
+            _common.sample_spawn_levels(self._rng, spec.terrain, n), dtype=torch.long
+        )
+        self.env_origins = torch.zeros(n, 3)  # every env is its own world, centred on the terrain
+        self.num_nonfinite_resets = 0
+        self._cache = None
+        self.reset()
+
+    @property
+    def env_factors(self):
+        """``(N, 19)`` float32 torch tensor, layout :data:`rewardspec.state.ENV_FACTOR_NAMES`."""
+        return self._torch.as_tensor(self._factors, dtype=self._torch.float32).to(self.device)
+
+    # ------------------------------------------------------------------ helpers
+    def _ids(self, env_ids) -> np.ndarray:
+        """``env_ids`` (None, list, numpy or torch) -> sorted unique int64 numpy indices."""
+        if env_ids is None:
+            return np.arange(self.num_envs)
+        if isinstance(env_ids, self._torch.Tensor):
+            env_ids = env_ids.detach().cpu().numpy()
+        ids = np.unique(np.asarray(env_ids, dtype=np.int64).reshape(-1))
+        if ids.size and (ids[0] < 0 or ids[-1] >= self.num_envs):
+            raise ValueError(f"pybullet: env_ids must lie in [0, {self.num_envs}), got {ids.tolist()}")
+        return ids
+
+    def _np(self, x, shape, what: str) -> np.ndarray:
+        """A torch/numpy/list argument as a float64 numpy array of ``shape`` (one-line error otherwise)."""
+        if isinstance(x, self._torch.Tensor):
+            x = x.detach().cpu().numpy()
+        a = np.asarray(x, dtype=np.float64)
+        if a.shape != shape:
+            raise ValueError(f"pybullet: {what} must have shape {shape}, got {a.shape}")
+        return a
+
+    def _sync_inertial(self, i: int) -> None:
+        w = self.worlds[i]
+        self._inertial_pos[i] = w.inertial_pos
+        self._inertial_quat[i] = frames.xyzw_to_wxyz(w.inertial_quat_xyzw)
+
+    # -------------------------------------------------------------- simulation
+    def reset(self, env_ids=None) -> None:
+        """Re-spawn envs ``env_ids`` (all if None) on ring ``spawn_level``: new env factors, init state + noise."""
+        ids = self._ids(env_ids)
+        if ids.size == 0:
+            return
+        spec = self.spec
+        f = _common.sample_env_factors(self._rng, spec.randomization, spec.terrain, len(ids))
+        self._factors[ids] = f
+        for row, i in enumerate(ids):
+            self.worlds[i].set_factors(f[row, _common.FRICTION], f[row, _common.PAYLOAD], f[row, _common.COM])
+            self._sync_inertial(i)
+        levels = self.spawn_level.detach().cpu().numpy()[ids]
+        init = _common.sample_init_state(self._rng, spec.init, spec.terrain, levels)
+        self.set_root_state(init.pos, init.quat, init.lin_vel, init.ang_vel, env_ids=ids)
+        self.set_dof_state(init.dof_pos, init.dof_vel, env_ids=ids)
+        self._torques[ids] = 0.0
+        self._actions[ids] = 0.0
+        self._last_actions[ids] = 0.0
+
+    def step(self, actions) -> None:
+        """Apply ``actions`` (N, 12) as PD targets around the default pose for ``decimation`` physics steps."""
+        ctrl = self.spec.control
+        a = self._np(actions, (self.num_envs, schema.NUM_JOINTS), "actions")
+        p = self.worlds[0].p
+        torque_mode = p.TORQUE_CONTROL
+        q, qd = self._q, self._qd
+        for _ in range(int(ctrl.decimation)):
+            tau = _common.pd_torques(np, a, q, qd, self._q0, ctrl, self._factors)
+            for i, w in enumerate(self.worlds):
+                p.setJointMotorControlArray(w.robot, w.joints, torque_mode, forces=tau[i], physicsClientId=w.cid)
+                p.stepSimulation(physicsClientId=w.cid)
+                states = p.getJointStates(w.robot, w.joints, physicsClientId=w.cid)
+                q[i] = [s[0] for s in states]
+                qd[i] = [s[1] for s in states]
+        self._torques = tau
+        self._last_actions = self._actions
+        self._actions = np.clip(a, -ctrl.clip_actions, ctrl.clip_actions)
+        self._cache = None
+        self._reset_exploded()
+
+    def _reset_exploded(self) -> None:
+        """Reset (and count) envs whose joint or base state is non-finite or faster than ``EXPLODE_QVEL``."""
+        raw = self._read_raw_bases()
+        bad = _common.nonfinite_envs(
+            np.concatenate([raw[:, 0:7], self._q], axis=1), np.concatenate([raw[:, 7:13], self._qd], axis=1)
+        )
+        if bad.any():
+            ids = np.flatnonzero(bad)
+            self.num_nonfinite_resets += len(ids)
+            self.reset(ids)
+            self._cache = None
+
+    # ------------------------------------------------------------------- state
+    def _read_raw_bases(self) -> np.ndarray:
+        """``(N, 13)`` PyBullet base states: inertial-frame position, quat xyzw, world lin/ang velocity."""
+        raw = np.empty((self.num_envs, 13))
+        for i, w in enumerate(self.worlds):
+            pos, orn = w.p.getBasePositionAndOrientation(w.robot, physicsClientId=w.cid)
+            lin, ang = w.p.getBaseVelocity(w.robot, physicsClientId=w.cid)
+            raw[i, 0:3], raw[i, 3:7], raw[i, 7:10], raw[i, 10:13] = pos, orn, lin, ang
+        return raw
+
+    def _read_bases(self):
+        """Trunk link pose and world velocities of every env: ``(pos, quat_wxyz, lin_vel, ang_vel)``."""
+        raw = self._read_raw_bases()
+        ang_vel = raw[:, 10:13]
+        pos, quat, lin_vel = frames.inertial_to_link(
+            raw[:, 0:3], frames.xyzw_to_wxyz(raw[:, 3:7]), raw[:, 7:10], ang_vel, self._inertial_pos,
+            self._inertial_quat,
+        )
+        return pos, quat, lin_vel, ang_vel
+
+    def state(self) -> dict:
+        """Every ``rewardspec.state.FIELDS`` entry as a float32 torch tensor ``(num_envs, *shape)``."""
+        if self._cache is None:
+            pos, quat, lin_vel, ang_vel = self._read_bases()
+            fields = _common.canonical_state(
+                np,
+                self.spec.terrain,
+                base_pos=pos,
+                base_quat=quat,
+                base_lin_vel=_common.world_to_body(np, quat, lin_vel),
+                base_ang_vel=_common.world_to_body(np, quat, ang_vel),
+                dof_pos=self._q,
+                dof_vel=self._qd,
+                default_dof_pos=np.broadcast_to(self._q0, self._q.shape),
+                torques=self._torques,
+                actions=self._actions,
+                last_actions=self._last_actions,
+            )
+            torch = self._torch
+            self._cache = {
+                k: torch.as_tensor(np.ascontiguousarray(v), dtype=torch.float32).to(self.device)
+                for k, v in fields.items()
+            }
+        return dict(self._cache)
+
+    def engine_feet(self) -> tuple[np.ndarray, np.ndarray]:
+        """PyBullet's own foot sphere centres ``(N, 4, 3)`` (its forward kinematics, env-origin frame) and
+        summed foot-terrain normal forces ``(N, 4)`` from the last ``stepSimulation`` (N)."""
+        n = self.num_envs
+        feet = np.empty((n, schema.NUM_LEGS, 3))
+        force = np.zeros((n, schema.NUM_LEGS))
+        for i, w in enumerate(self.worlds):
+            links = w.p.getLinkStates(w.robot, w.feet, computeForwardKinematics=1, physicsClientId=w.cid)
+            feet[i] = [s[4] for s in links]  # URDF link frame origin = foot sphere centre
+            for c in w.p.getContactPoints(bodyA=w.robot, physicsClientId=w.cid):
+                if c[3] in w.feet:
+                    force[i, w.feet.index(c[3])] += c[9]
+        return feet, force
+
+    def qpos(self) -> np.ndarray:
+        """``(N, 19)`` float64 MuJoCo ``qpos``: trunk position, quat wxyz, joints in the MuJoCo model's order."""
+        if self._mj_order is None:
+            self._mj_order = a1.qpos_indices(a1.build_model(self.spec.control, self.spec.terrain)) - 7
+        pos, quat, _, _ = self._read_bases()
+        out = np.empty((self.num_envs, 7 + schema.NUM_JOINTS))
+        out[:, 0:3], out[:, 3:7] = pos, quat
+        out[:, 7 + self._mj_order] = self._q
+        return out
+
+    # ------------------------------------------------------------ writing state
+    def set_root_state(self, pos, quat_wxyz, lin_vel_world, ang_vel_world, env_ids=None) -> None:
+        """Teleport trunks: link-frame position (env origin), orientation wxyz, world linear/angular velocity."""
+        ids = self._ids(env_ids)
+        k = len(ids)
+        pos = self._np(pos, (k, 3), "pos")
+        quat = self._np(quat_wxyz, (k, 4), "quat_wxyz")
+        quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+        lin = self._np(lin_vel_world, (k, 3), "lin_vel_world")
+        ang = self._np(ang_vel_world, (k, 3), "ang_vel_world")
+        pos_i, quat_i, lin_i = frames.link_to_inertial(
+            pos, quat, lin, ang, self._inertial_pos[ids], self._inertial_quat[ids]
+        )
+        orn = frames.wxyz_to_xyzw(quat_i)
+        for row, i in enumerate(ids):
+            w = self.worlds[i]
+            w.p.resetBasePositionAndOrientation(w.robot, pos_i[row], orn[row], physicsClientId=w.cid)
+            w.p.resetBaseVelocity(w.robot, lin_i[row], ang[row], physicsClientId=w.cid)
+        self._cache = None
+
+    def set_dof_state(self, pos, vel, env_ids=None) -> None:
+        """Set joint positions and velocities ``(len(env_ids), 12)``, canonical order."""
+        ids = self._ids(env_ids)
+        q = self._np(pos, (len(ids), schema.NUM_JOINTS), "dof pos")
+        qd = self._np(vel, (len(ids), schema.NUM_JOINTS), "dof vel")
+        for row, i in enumerate(ids):
+            w = self.worlds[i]
+            w.p.resetJointStatesMultiDof(
+                w.robot, w.joints, [[v] for v in q[row]], [[v] for v in qd[row]], physicsClientId=w.cid
+            )
+        self._q[ids], self._qd[ids] = q, qd
+        self._cache = None
+
+    def close(self) -> None:
+        """Disconnect every PyBullet client and remove the temporary URDFs."""
+        for w in self.worlds:
+            w.close()
+        self._tmpdir.cleanup()
+
+    def __del__(self):  # clients are process-global in PyBullet: free them with the backend
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
