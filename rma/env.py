@@ -56,7 +56,7 @@ class RMAEnv:
         self.dt = float(self.spec.control.dt)
         self.max_episode_length = int(math.ceil(self.spec.episode_s / self.dt))
         self.command_names = list(self.spec.commands)
-        self.term_names = list(self.spec.rewards)
+        self.term_names = [n for n, t in self.spec.rewards.items() if t.scale != 0]  # compiled terms only
         if cfg.forward_axis not in _AXES:
             raise RMAError(f"env.forward_axis {cfg.forward_axis!r}: choose x, y or z")
         self.forward_index = _AXES[cfg.forward_axis]
