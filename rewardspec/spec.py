@@ -115,3 +115,4 @@ class Spec:
     source: str = ""  # path of the file it was loaded from
     episode_s: float = 20.0  # episode length (s) before a time-out
     reward_clip_min: float | None = None  # total reward clipped below at this value, if set
+    notes: tuple[str, ...] = ()  # located remarks of the checker (e.g. a normalised quaternion), not errors

@@ -1,0 +1,377 @@
+"""Parse expression text into typed IR: whitelist of Python syntax, name resolution, shape inference.
+
+The text is parsed with :mod:`ast` in ``eval`` mode and walked node by node;
+anything outside the small expression language (attribute access other than
+swizzles and ``commands.NAME``, unknown calls, lambdas, comprehensions,
+strings, dunder names, ...) is a located :class:`SpecError`.  User text is
+never evaluated.  Per-env shapes are ``()`` or ``(k,)``; see ``docs/specs.md``.
+"""
+
+from __future__ import annotations
+
+import ast
+from dataclasses import dataclass, field, replace
+
+from rewardspec import state as schema
+from rewardspec.dsl.errors import SpecError, did_you_mean, shift_where
+from rewardspec.dsl.ir import (
+    Bin,
+    Call,
+    CommandRef,
+    Const,
+    Dt,
+    FieldRef,
+    Index,
+    Node,
+    ParamRef,
+    Swizzle,
+    Type,
+    Unary,
+)
+
+ELEMENTWISE = ("square", "abs", "exp", "log", "sqrt", "tanh")
+BINARY_FNS = ("minimum", "maximum")
+REDUCTIONS = ("sum", "mean", "max", "min", "norm")
+BOOL_REDUCTIONS = ("any", "all")
+BATCH_FNS = ("env_mean",)  # over the env batch, broadcast back (legged_gym's torch.mean in Algorithm 4)
+FUNCTIONS = (*ELEMENTWISE, "clip", *BINARY_FNS, "where", *REDUCTIONS, *BOOL_REDUCTIONS, *BATCH_FNS)
+RESERVED = ("dt", "commands", "True", "False", *FUNCTIONS)
+SELECTORS = (*schema.JOINT_NAMES, *schema.LEG_NAMES, *schema.LEG_GROUPS, *schema.JOINT_GROUPS)
+
+_OPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**",
+        ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!="}
+_OP_TEXT = {ast.Mod: "%", ast.FloorDiv: "//", ast.MatMult: "@", ast.BitAnd: "&", ast.BitOr: "|",
+            ast.BitXor: "^", ast.LShift: "<<", ast.RShift: ">>", ast.Invert: "~", ast.Is: "is",
+            ast.IsNot: "is not", ast.In: "in", ast.NotIn: "not in"}
+_REJECTED = {
+    ast.Lambda: "lambdas are not allowed",
+    ast.ListComp: "comprehensions are not allowed",
+    ast.SetComp: "comprehensions are not allowed",
+    ast.DictComp: "comprehensions are not allowed",
+    ast.GeneratorExp: "comprehensions are not allowed",
+    ast.IfExp: "'x if c else y' is not allowed; use where(c, x, y)",
+    ast.JoinedStr: "strings are not allowed",
+    ast.List: "lists are not allowed",
+    ast.Tuple: "tuples are not allowed",
+    ast.Set: "sets are not allowed",
+    ast.Dict: "dicts are not allowed",
+    ast.NamedExpr: "assignments are not allowed",
+    ast.Starred: "'*' unpacking is not allowed",
+    ast.Await: "'await' is not allowed",
+    ast.Yield: "'yield' is not allowed",
+    ast.YieldFrom: "'yield' is not allowed",
+    ast.Slice: "slices are not allowed; index by names, e.g. dof_pos[hind]",
+}
+
+
+@dataclass
+class Scope:
+    """What names mean in one term: its params (term params over spec params), commands and dt."""
+
+    params: dict[str, float] = field(default_factory=dict)
+    commands: tuple[str, ...] = ()
+    dt: float = 0.02
+
+
+def parse(text: str, scope: Scope, where: str = "", context: str = "", exact: bool = True) -> Node:
+    """Check ``text`` and return its typed IR; errors are located at ``where`` plus the column inside ``text``.
+
+    ``exact`` says whether columns inside ``text`` are also columns in the file
+    (one-line YAML scalars); otherwise errors point at the start of the text.
+    """
+    return _Checker(text, scope, where, context, exact).run()
+
+
+class _Checker:
+    def __init__(self, text, scope, where, context, exact):
+        self.text, self.scope, self.where, self.context, self.exact = text, scope, where, context, exact
+
+    def fail(self, col: int | None, message: str):
+        where = shift_where(self.where, col) if (self.exact and col) else self.where
+        raise SpecError(where, self.context, message)
+
+    def run(self) -> Node:
+        text = self.text
+        if not text.strip():
+            self.fail(None, "empty expression")
+        for i, ch in enumerate(text):
+            if ord(ch) > 127:
+                self.fail(i, f"non-ASCII character {ch!r}")
+        flat = text.replace("\n", " ").replace("\r", " ").replace("\t", " ")
+        try:
+            tree = ast.parse(flat.strip() and flat, mode="eval")
+        except SyntaxError as exc:
+            col = (exc.offset - 1) if exc.offset else None
+            self.fail(col, f"syntax error: {exc.msg}")
+        except (ValueError, RecursionError, MemoryError) as exc:  # null bytes, absurd nesting
+            self.fail(None, f"cannot parse expression: {exc}")
+        return self.visit(tree.body)
+
+    # -- nodes ---------------------------------------------------------------------------------------------
+    def visit(self, n: ast.AST) -> Node:
+        method = getattr(self, "v_" + type(n).__name__, None)
+        if method is None:
+            msg = _REJECTED.get(type(n), f"'{type(n).__name__}' is not part of the expression language")
+            self.fail(getattr(n, "col_offset", None), msg)
+        return method(n)
+
+    def v_Constant(self, n: ast.Constant) -> Node:
+        if isinstance(n.value, bool):
+            return Const(n.value, col=n.col_offset, t=Type(dtype="bool", const=True))
+        if isinstance(n.value, (int, float)):
+            return Const(float(n.value), col=n.col_offset, t=Type(const=True))
+        kind = "strings" if isinstance(n.value, (str, bytes)) else f"'{n.value!r}'"
+        self.fail(n.col_offset, f"{kind} are not allowed" if kind == "strings" else f"{kind} is not allowed")
+
+    def v_Name(self, n: ast.Name) -> Node:
+        name = n.id
+        self._no_dunder(name, n.col_offset)
+        if name in self.scope.params:
+            return ParamRef(name, float(self.scope.params[name]), col=n.col_offset, t=Type(const=True))
+        if name in schema.FIELDS:
+            f = schema.FIELDS[name]
+            return FieldRef(name, col=n.col_offset, t=_field_type(f))
+        if name == "dt":
+            return Dt(self.scope.dt, col=n.col_offset, t=Type(const=True))
+        if name == "commands":
+            self.fail(n.col_offset, "'commands' needs a command name, e.g. commands.vel_z")
+        if name in FUNCTIONS:
+            self.fail(n.col_offset, f"'{name}' is a function; call it: {name}(...)")
+        if name in SELECTORS:
+            self.fail(n.col_offset, f"'{name}' selects joints or legs; use it in brackets, e.g. dof_pos[{name}]")
+        known = [*self.scope.params, *schema.FIELDS, "dt"]
+        self.fail(n.col_offset, f"unknown name '{name}'{did_you_mean(name, known)}")
+
+    def v_Attribute(self, n: ast.Attribute) -> Node:
+        self._no_dunder(n.attr, n.end_col_offset - len(n.attr))
+        if isinstance(n.value, ast.Name) and n.value.id == "commands":
+            cmds = self.scope.commands
+            if n.attr not in cmds:
+                declared = ", ".join(cmds) if cmds else "none declared"
+                self.fail(n.col_offset, f"unknown command '{n.attr}'{did_you_mean(n.attr, cmds)} "
+                          f"(commands: {declared})")
+            return CommandRef(n.attr, col=n.col_offset, t=Type())
+        base = self.visit(n.value)
+        return self._swizzle(base, n.attr, n.end_col_offset - len(n.attr))
+
+    def v_Subscript(self, n: ast.Subscript) -> Node:
+        sl = n.slice
+        if not isinstance(sl, ast.Name):
+            if isinstance(sl, ast.Constant) and isinstance(sl.value, (int, float)) and not isinstance(sl.value, bool):
+                self.fail(sl.col_offset, f"index by name, not by number (e.g. dof_pos[RL_thigh]), got [{sl.value}]")
+            if isinstance(sl, ast.Constant) and isinstance(sl.value, str):
+                self.fail(sl.col_offset, f"index by a bare name without quotes: [{sl.value}]")
+            self.fail(getattr(sl, "col_offset", n.col_offset),
+                      "only a joint, leg or group name may go in brackets, e.g. dof_pos[hind]")
+        self._no_dunder(sl.id, sl.col_offset)
+        base = self.visit(n.value)
+        return self._index(base, sl.id, sl.col_offset)
+
+    def v_UnaryOp(self, n: ast.UnaryOp) -> Node:
+        x = self.visit(n.operand)
+        if isinstance(n.op, ast.UAdd):
+            return x
+        if isinstance(n.op, ast.USub):
+            if isinstance(x, Const):  # fold literals so that "-0.5" is one constant, as in the Python DSL
+                return Const(-float(x.value), col=n.col_offset, t=Type(const=True))
+            return Unary("-", x, col=n.col_offset, t=replace(x.t, dtype="float"))
+        if isinstance(n.op, ast.Not):
+            self._boolean(x, "'not'")
+            return Unary("not", x, col=n.col_offset, t=x.t)
+        self.fail(n.col_offset, f"operator '{_OP_TEXT.get(type(n.op), '?')}' is not supported")
+
+    def v_BinOp(self, n: ast.BinOp) -> Node:
+        op = _OPS.get(type(n.op))
+        if op is None:
+            self.fail(n.col_offset, f"operator '{_OP_TEXT.get(type(n.op), '?')}' is not supported"
+                      + (" (use 'and'/'or'/'not' for booleans)" if isinstance(n.op, (ast.BitAnd, ast.BitOr)) else ""))
+        a, b = self.visit(n.left), self.visit(n.right)
+        if op == "/" and isinstance(b, Const) and float(b.value) == 0.0:
+            self.fail(n.right.col_offset, "division by zero")
+        t = self._broadcast(n.col_offset, op, a, b)
+        return Bin(op, a, b, col=n.col_offset, t=replace(t, dtype="float"))
+
+    def v_Compare(self, n: ast.Compare) -> Node:
+        out = None
+        left_ast, left = n.left, self.visit(n.left)
+        for op_ast, right_ast in zip(n.ops, n.comparators, strict=True):
+            op = _OPS.get(type(op_ast))
+            if op is None:
+                self.fail(right_ast.col_offset, f"operator '{_OP_TEXT.get(type(op_ast), '?')}' is not supported")
+            right = self.visit(right_ast)
+            t = self._broadcast(left_ast.col_offset, op, left, right)
+            cmp = Bin(op, left, right, col=left_ast.col_offset, t=replace(t, dtype="bool"))
+            out = cmp if out is None else self._logic("and", out, cmp, n.col_offset)
+            left_ast, left = right_ast, right
+        return out
+
+    def v_BoolOp(self, n: ast.BoolOp) -> Node:
+        op = "and" if isinstance(n.op, ast.And) else "or"
+        out = self.visit(n.values[0])
+        self._boolean(out, f"'{op}'")
+        for v in n.values[1:]:
+            nxt = self.visit(v)
+            self._boolean(nxt, f"'{op}'")
+            out = self._logic(op, out, nxt, n.col_offset)
+        return out
+
+    def v_Call(self, n: ast.Call) -> Node:
+        if not isinstance(n.func, ast.Name):
+            if isinstance(n.func, ast.Attribute):
+                self._no_dunder(n.func.attr, n.func.end_col_offset - len(n.func.attr))
+            self.fail(n.col_offset, "only the built-in functions can be called (e.g. square(x)); "
+                      "methods and computed callees are not allowed")
+        fn = n.func.id
+        self._no_dunder(fn, n.col_offset)
+        if fn not in FUNCTIONS:
+            self.fail(n.col_offset, f"unknown function '{fn}'{did_you_mean(fn, FUNCTIONS)}")
+        if n.keywords:
+            self.fail(n.keywords[0].value.col_offset - len(n.keywords[0].arg or "") - 1,
+                      f"{fn}() takes positional arguments only")
+        args = tuple(self.visit(a) for a in n.args)
+        return self._call(fn, args, n)
+
+    # -- helpers -------------------------------------------------------------------------------------------
+    def _no_dunder(self, name: str, col: int):
+        if name.startswith("__") or name.endswith("__"):
+            self.fail(col, f"dunder names like '{name}' are not allowed")
+
+    def _boolean(self, x: Node, what: str):
+        if x.t.dtype != "bool":
+            self.fail(x.col, f"{what} needs booleans (a comparison), got {x.t.describe()}")
+
+    def _logic(self, op: str, a: Node, b: Node, col: int) -> Node:
+        t = self._broadcast(col, op, a, b)
+        return Bin(op, a, b, col=col, t=replace(t, dtype="bool"))
+
+    def _broadcast(self, col: int, what: str, *xs: Node) -> Type:
+        """Type of combining ``xs`` elementwise (shape, kind, labels); constness is the AND of theirs."""
+        vecs = [x for x in xs if x.t.shape]
+        const = all(x.t.const for x in xs)
+        if not vecs:
+            return Type(const=const)
+        first = vecs[0].t
+        kind, labels = first.kind, first.labels
+        for x in vecs[1:]:
+            t = x.t
+            if t.shape != first.shape:
+                self.fail(col, f"'{what}': shapes {first.shape} and {t.shape} do not broadcast")
+            if not _kinds_compatible(first, t):
+                self.fail(col, f"'{what}': cannot combine {first.kind} values with {t.kind} values")
+            if t.labels != labels:
+                labels = None
+            if t.kind != kind:
+                kind = "leg"  # per-leg joint groups (hips, thighs, calves) line up with legs
+        return Type(shape=first.shape, kind=kind, labels=labels, const=const)
+
+    def _swizzle(self, base: Node, comps: str, col: int) -> Node:
+        t = base.t
+        if t.kind not in ("xyz", "wxyz"):
+            if t.kind in ("joint", "leg") and (comps in schema.JOINT_NAMES or comps in SELECTORS):
+                self.fail(col, f"joints and legs are selected with brackets: [{comps}], not .{comps}")
+            if not t.shape:
+                self.fail(col, f"'.{comps}': swizzles apply to xyz/wxyz vectors, not to {t.describe()}")
+            self.fail(col, f"'.{comps}': attribute access is not allowed (swizzles apply to xyz/wxyz vectors only)")
+        labels = t.labels or ()
+        bad = [c for c in comps if c not in labels]
+        if bad or len(set(comps)) != len(comps) or not labels:
+            avail = "".join(labels)
+            self.fail(col, f"bad swizzle '.{comps}' on {t.describe()} with components '{avail}'")
+        positions = tuple(labels.index(c) for c in comps)
+        shape = () if len(comps) == 1 else (len(comps),)
+        nt = Type(shape=shape, kind=t.kind if shape else None, labels=tuple(comps) if shape else None)
+        return Swizzle(base, comps, col=col, t=nt, positions=positions)
+
+    def _index(self, base: Node, sel: str, col: int) -> Node:
+        t = base.t
+        if t.kind == "joint":
+            try:
+                names = tuple(schema.JOINT_NAMES[i] for i in schema.joint_indices(sel))
+            except KeyError:
+                self.fail(col, f"unknown joint selector '{sel}'{did_you_mean(sel, SELECTORS)} "
+                          "(joint names, FR FL RR RL, front hind left right, hips thighs calves)")
+        elif t.kind == "leg" and t.labels is not None and all(lb in schema.LEG_NAMES for lb in t.labels):
+            if sel in schema.JOINT_NAMES or sel in schema.JOINT_GROUPS:
+                self.fail(col, f"'{sel}' selects joints; per-leg values take FR FL RR RL or front hind left right")
+            try:
+                names = tuple(schema.LEG_NAMES[i] for i in schema.leg_indices(sel))
+            except KeyError:
+                self.fail(col, f"unknown leg selector '{sel}'"
+                          f"{did_you_mean(sel, (*schema.LEG_NAMES, *schema.LEG_GROUPS))} "
+                          "(FR FL RR RL, front hind left right)")
+        elif t.kind in ("xyz", "wxyz"):
+            self.fail(col, f"xyz vectors take swizzles (.x, .yz), not [{sel}]")
+        elif not t.shape:
+            self.fail(col, f"[{sel}]: cannot index {t.describe()}")
+        else:
+            self.fail(col, f"[{sel}]: cannot index a combined vector; index each field before combining")
+        labels = t.labels
+        if labels is None:
+            self.fail(col, f"[{sel}]: cannot index a combined vector; index each field before combining")
+        missing = [nm for nm in names if nm not in labels]
+        if missing:
+            self.fail(col, f"[{sel}]: {', '.join(missing)} not in this vector (it holds {', '.join(labels)})")
+        positions = tuple(labels.index(nm) for nm in names)
+        shape = () if len(names) == 1 else (len(names),)
+        nt = Type(shape=shape, kind=t.kind if shape else None, labels=names if shape else None)
+        return Index(base, sel, col=col, t=nt, positions=positions)
+
+    def _call(self, fn: str, args: tuple[Node, ...], n: ast.Call) -> Node:
+        col = n.col_offset
+        want = 3 if fn in ("clip", "where") else 2 if fn in BINARY_FNS else 1
+        if len(args) != want:
+            hint = ""
+            if fn in ("max", "min") and len(args) == 2:
+                hint = f"; for the elementwise {fn} of two values use {fn}imum(a, b)"
+            self.fail(col, f"{fn}() takes {want} argument{'s' if want > 1 else ''}, got {len(args)}{hint}")
+        if fn in ELEMENTWISE or fn in BATCH_FNS:
+            x = args[0]
+            return Call(fn, args, col=col, t=replace(x.t, dtype="float"))
+        if fn in REDUCTIONS or fn in BOOL_REDUCTIONS:
+            x = args[0]
+            if not x.t.shape:
+                self.fail(col, f"{fn}() reduces over the last axis but its argument is {x.t.describe()}")
+            if fn in BOOL_REDUCTIONS and x.t.dtype != "bool":
+                self.fail(col, f"{fn}() needs booleans (a comparison), got {x.t.describe()}")
+            dtype = "bool" if fn in BOOL_REDUCTIONS else "float"
+            return Call(fn, args, col=col, t=Type(dtype=dtype, const=x.t.const))
+        if fn == "where":
+            c, a, b = args
+            if c.t.dtype != "bool":
+                self.fail(c.col, f"where() needs a boolean condition (a comparison), got {c.t.describe()}")
+            t = self._broadcast(col, fn, c, a, b)
+            dtype = "bool" if a.t.dtype == b.t.dtype == "bool" else "float"
+            return Call(fn, args, col=col, t=replace(t, dtype=dtype))
+        if fn == "clip":
+            _, lo, hi = args
+            if isinstance(lo, (Const, ParamRef)) and isinstance(hi, (Const, ParamRef)) and _value(lo) > _value(hi):
+                self.fail(col, f"clip() bounds are reversed: lo {_value(lo)} > hi {_value(hi)}")
+        t = self._broadcast(col, fn, *args)
+        return Call(fn, args, col=col, t=replace(t, dtype="float"))
+
+
+def _value(x: Node) -> float:
+    return float(x.value)
+
+
+def _field_type(f: schema.Field) -> Type:
+    if f.axis == "xyz":
+        return Type(shape=f.shape, kind="xyz", labels=("x", "y", "z"))
+    if f.axis == "wxyz":
+        return Type(shape=f.shape, kind="wxyz", labels=("w", "x", "y", "z"))
+    if f.axis == "joint":
+        return Type(shape=f.shape, kind="joint", labels=schema.JOINT_NAMES)
+    if f.axis == "leg":
+        return Type(shape=f.shape, kind="leg", labels=schema.LEG_NAMES)
+    return Type(shape=f.shape)
+
+
+def _kinds_compatible(a: Type, b: Type) -> bool:
+    if a.kind == b.kind:
+        return True
+    if {a.kind, b.kind} == {"joint", "leg"}:  # e.g. foot_contact * dof_vel[calves]: one joint per leg
+        j, leg = (a, b) if a.kind == "joint" else (b, a)
+        if j.labels is None or leg.labels is None:
+            return False
+        return tuple(lb.split("_")[0] for lb in j.labels) == leg.labels
+    return False

@@ -1,0 +1,197 @@
+"""The checked intermediate representation of an expression, shared by YAML and the Python DSL.
+
+Nodes are frozen dataclasses compared by structure only (their column and
+inferred type are ignored by ``==``), so an expression written in YAML and the
+same expression built with :mod:`rewardspec.dsl.pydsl` are equal.
+:func:`render` turns a tree back into canonical expression text.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Type:
+    """Per-env type of a value: ``shape`` is ``()`` or ``(k,)`` (the env axis is implicit).
+
+    ``dtype`` is ``"float"`` or ``"bool"``; ``kind`` is the schema axis kind of
+    the last axis (``xyz``, ``wxyz``, ``joint``, ``leg``) or None; ``labels``
+    names each entry of the last axis (``("y", "z")``, joint or leg names) when
+    known; ``const`` is True for values known when compiling (numbers, params, dt).
+    """
+
+    shape: tuple[int, ...] = ()
+    dtype: str = "float"
+    kind: str | None = None
+    labels: tuple[str, ...] | None = None
+    const: bool = False
+
+    def describe(self) -> str:
+        """Short human text, e.g. ``a bool (3,) xyz vector``."""
+        if not self.shape:
+            return f"a {self.dtype} scalar"
+        return f"a {self.dtype} {self.shape} {self.kind or ''} vector".replace("  ", " ")
+
+
+SCALAR = Type()
+CONST = Type(const=True)
+
+
+def _meta():
+    return field(default=None, compare=False, repr=False)
+
+
+@dataclass(frozen=True)
+class Node:
+    """Base of all IR nodes; ``col`` (0-based offset in the source text) and ``t`` do not compare."""
+
+
+@dataclass(frozen=True)
+class Const(Node):
+    value: float | bool
+    col: int | None = _meta()
+    t: Type | None = _meta()
+
+
+@dataclass(frozen=True)
+class FieldRef(Node):
+    name: str
+    col: int | None = _meta()
+    t: Type | None = _meta()
+
+
+@dataclass(frozen=True)
+class ParamRef(Node):
+    name: str
+    value: float
+    col: int | None = _meta()
+    t: Type | None = _meta()
+
+
+@dataclass(frozen=True)
+class CommandRef(Node):
+    name: str
+    col: int | None = _meta()
+    t: Type | None = _meta()
+
+
+@dataclass(frozen=True)
+class Dt(Node):
+    value: float
+    col: int | None = _meta()
+    t: Type | None = _meta()
+
+
+@dataclass(frozen=True)
+class Swizzle(Node):
+    base: Node
+    comps: str
+    col: int | None = _meta()
+    t: Type | None = _meta()
+    positions: tuple[int, ...] = field(default=(), compare=False, repr=False)  # into the base's last axis
+
+
+@dataclass(frozen=True)
+class Index(Node):
+    base: Node
+    selector: str
+    col: int | None = _meta()
+    t: Type | None = _meta()
+    positions: tuple[int, ...] = field(default=(), compare=False, repr=False)  # into the base's last axis
+
+
+@dataclass(frozen=True)
+class Unary(Node):
+    op: str  # "-" | "not"
+    x: Node
+    col: int | None = _meta()
+    t: Type | None = _meta()
+
+
+@dataclass(frozen=True)
+class Bin(Node):
+    op: str  # + - * / ** < <= > >= == != and or
+    a: Node
+    b: Node
+    col: int | None = _meta()
+    t: Type | None = _meta()
+
+
+@dataclass(frozen=True)
+class Call(Node):
+    fn: str
+    args: tuple[Node, ...]
+    col: int | None = _meta()
+    t: Type | None = _meta()
+
+
+ARITH = ("+", "-", "*", "/", "**")
+COMPARE = ("<", "<=", ">", ">=", "==", "!=")
+LOGIC = ("and", "or")
+
+# Python-like binding strength, loosest first (used by render and the code generator).
+PRECEDENCE = {"or": 1, "and": 2, "not": 3, **dict.fromkeys(COMPARE, 4), "+": 5, "-": 5, "*": 6, "/": 6,
+              "neg": 7, "**": 8, "atom": 9}
+
+
+def _num(v: float | bool) -> str:
+    if isinstance(v, bool):
+        return "True" if v else "False"
+    return repr(float(v))
+
+
+def render(node: Node) -> str:
+    """Canonical expression text of ``node`` (minimal parentheses, floats written with a dot)."""
+    return _render(node)[0]
+
+
+def _wrap(text_prec: tuple[str, int], need: int) -> str:
+    text, prec = text_prec
+    return f"({text})" if prec < need else text
+
+
+def _render(node: Node) -> tuple[str, int]:
+    atom = PRECEDENCE["atom"]
+    if isinstance(node, Const):
+        text = _num(node.value)
+        return text, (PRECEDENCE["neg"] if text.startswith("-") else atom)
+    if isinstance(node, (FieldRef, ParamRef)):
+        return node.name, atom
+    if isinstance(node, CommandRef):
+        return f"commands.{node.name}", atom
+    if isinstance(node, Dt):
+        return "dt", atom
+    if isinstance(node, Swizzle):
+        return f"{_wrap(_render(node.base), atom)}.{node.comps}", atom
+    if isinstance(node, Index):
+        return f"{_wrap(_render(node.base), atom)}[{node.selector}]", atom
+    if isinstance(node, Call):
+        return f"{node.fn}({', '.join(render(a) for a in node.args)})", atom
+    if isinstance(node, Unary):
+        if node.op == "not":
+            return f"not {_wrap(_render(node.x), PRECEDENCE['not'])}", PRECEDENCE["not"]
+        return f"-{_wrap(_render(node.x), PRECEDENCE['neg'])}", PRECEDENCE["neg"]
+    if isinstance(node, Bin):
+        p = PRECEDENCE[node.op]
+        if node.op == "**":  # right-associative, binds tighter than a unary minus on its left
+            return f"{_wrap(_render(node.a), p + 1)} ** {_wrap(_render(node.b), PRECEDENCE['neg'])}", p
+        if node.op in COMPARE:  # never chain: a < b < c means something else
+            return f"{_wrap(_render(node.a), p + 1)} {node.op} {_wrap(_render(node.b), p + 1)}", p
+        return f"{_wrap(_render(node.a), p)} {node.op} {_wrap(_render(node.b), p + 1)}", p
+    raise TypeError(f"not an IR node: {node!r}")
+
+
+def walk(node: Node):
+    """Yield ``node`` and all its descendants (pre-order)."""
+    yield node
+    if isinstance(node, (Swizzle, Index)):
+        yield from walk(node.base)
+    elif isinstance(node, Unary):
+        yield from walk(node.x)
+    elif isinstance(node, Bin):
+        yield from walk(node.a)
+        yield from walk(node.b)
+    elif isinstance(node, Call):
+        for a in node.args:
+            yield from walk(a)

@@ -1,0 +1,56 @@
+"""The human-readable summary ``rewardspec compile`` prints: terms table, init, commands, notes."""
+
+from __future__ import annotations
+
+from rewardspec.dsl.ir import CommandRef, FieldRef, render, walk
+
+
+def _table(rows: list[tuple[str, ...]]) -> list[str]:
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    out = []
+    for j, r in enumerate(rows):
+        out.append("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+        if j == 0:
+            out.append("  ".join("-" * w for w in widths))
+    return out
+
+
+def _reads(node) -> str:
+    names = []
+    for n in walk(node):
+        name = n.name if isinstance(n, FieldRef) else f"commands.{n.name}" if isinstance(n, CommandRef) else None
+        if name and name not in names:
+            names.append(name)
+    return ", ".join(names) or "-"
+
+
+def summary(spec, compiled) -> str:
+    """Multi-line text: the reward and termination tables, init and commands, then notes."""
+    lines = [f"spec {spec.name} ({spec.source}), target {compiled.target}, robot {spec.robot}, "
+             f"terrain {spec.terrain.type}, episode {spec.episode_s:g} s, dt {spec.control.dt:g} s", ""]
+    rows = [("reward", "scale", "expression", "reads")]
+    for name, t in spec.rewards.items():
+        node = compiled.ir["rewards"][name]
+        scale = f"{t.scale:g}" + ("  (off)" if t.scale == 0 else "")
+        rows.append((name, scale, render(node), _reads(node)))
+    lines += _table(rows)
+    if spec.terminations:
+        lines.append("")
+        rows = [("termination", "expression", "reads")]
+        rows += [(n, render(compiled.ir["terminations"][n]), _reads(compiled.ir["terminations"][n]))
+                 for n in spec.terminations]
+        lines += _table(rows)
+    init = spec.init
+    z = "auto" if init.base_pos[2] is None else f"{init.base_pos[2]:g}"
+    lines += ["", "init:",
+              f"  base_quat wxyz ({', '.join(f'{x:.4f}' for x in init.base_quat_wxyz)}), "
+              f"base_pos ({init.base_pos[0]:g}, {init.base_pos[1]:g}, {z})",
+              "  joints " + ", ".join(f"{j} {v:g}" for j, v in init.joints.items())]
+    if spec.commands:
+        lines.append("commands:")
+        lines += [f"  {c.name}: uniform [{c.range[0]:g}, {c.range[1]:g}], resampled every {c.resample_s:g} s"
+                  for c in spec.commands.values()]
+    lines.append(f"state fields read: {', '.join(sorted(compiled.fields))}")
+    for note in spec.notes:
+        lines.append(f"note: {note}")
+    return "\n".join(lines)

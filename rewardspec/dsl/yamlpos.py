@@ -1,0 +1,107 @@
+"""YAML with positions: a ``SafeLoader`` that remembers where every key and value was written.
+
+Mappings load as :class:`PMap` (a ``dict``) and sequences as :class:`PList` (a
+``list``); both carry ``file:line:col`` positions (1-based) of themselves and of
+their items, so the checker can point at the exact spot of a problem, also in
+a parent file reached through ``extends``.  Only plain YAML data (safe_load
+semantics) is accepted; duplicate keys are an error.
+"""
+
+from __future__ import annotations
+
+import yaml
+
+from rewardspec.dsl.errors import SpecError
+
+
+class PMap(dict):
+    """A mapping with positions: ``where`` (the mapping), ``key_where[k]``, ``val_where[k]``.
+
+    ``val_exact[k]`` is True when the value is a one-line scalar, so that a
+    column offset inside its text is also a column offset in the file.
+    """
+
+    where: str = ""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.key_where: dict[str, str] = {}
+        self.val_where: dict[str, str] = {}
+        self.val_exact: dict[str, bool] = {}
+
+    def at(self, key: str) -> str:
+        """Position of ``key``'s value (falls back to the key, then to the mapping)."""
+        return self.val_where.get(key) or self.key_where.get(key) or self.where
+
+
+class PList(list):
+    """A sequence with positions: ``where`` (the sequence) and ``item_where[i]``."""
+
+    where: str = ""
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        self.item_where: list[str] = []
+
+    def at(self, i: int) -> str:
+        """Position of item ``i`` (falls back to the sequence)."""
+        return self.item_where[i] if i < len(self.item_where) else self.where
+
+
+def _pos(path: str, mark, col_shift: int = 0) -> str:
+    return f"{path}:{mark.line + 1}:{mark.column + 1 + col_shift}"
+
+
+def _scalar_start(path: str, node) -> tuple[str, bool]:
+    """Where the text of a value begins, and whether offsets into it are file columns."""
+    if isinstance(node, yaml.ScalarNode):
+        quoted = node.style in ("'", '"')
+        one_line = node.start_mark.line == node.end_mark.line and node.style not in ("|", ">")
+        return _pos(path, node.start_mark, 1 if quoted else 0), one_line
+    return _pos(path, node.start_mark), False
+
+
+def _make_loader(path: str):
+    class _Loader(yaml.SafeLoader):
+        pass
+
+    def construct_map(loader, node):
+        loader.flatten_mapping(node)
+        out = PMap()
+        out.where = _pos(path, node.start_mark)
+        for key_node, value_node in node.value:
+            key = loader.construct_object(key_node, deep=True)
+            kw = _pos(path, key_node.start_mark)
+            if not isinstance(key, str):
+                raise SpecError(kw, "yaml", f"mapping keys must be names, got {key!r}")
+            if key in out:
+                raise SpecError(kw, "yaml", f"duplicate key '{key}' (first at {out.key_where[key]})")
+            out[key] = loader.construct_object(value_node, deep=True)
+            out.key_where[key] = kw
+            out.val_where[key], out.val_exact[key] = _scalar_start(path, value_node)
+        return out
+
+    def construct_seq(loader, node):
+        out = PList(loader.construct_object(child, deep=True) for child in node.value)
+        out.where = _pos(path, node.start_mark)
+        out.item_where = [_scalar_start(path, child)[0] for child in node.value]
+        return out
+
+    _Loader.add_constructor("tag:yaml.org,2002:map", construct_map)
+    _Loader.add_constructor("tag:yaml.org,2002:seq", construct_seq)
+    return _Loader
+
+
+def load_yaml(text: str, path: str):
+    """Parse ``text`` (the contents of ``path``) into PMap/PList/scalars; YAML errors become SpecError."""
+    try:
+        return yaml.load(text, Loader=_make_loader(path))  # noqa: S506 - a SafeLoader subclass
+    except SpecError:
+        raise
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = _pos(path, mark) if mark is not None else path
+        problem = " ".join(str(exc.problem or exc.context or "invalid YAML").split())
+        raise SpecError(where, "yaml", problem) from None
+    except yaml.YAMLError as exc:
+        raise SpecError(path, "yaml", " ".join(str(exc).split())) from None
