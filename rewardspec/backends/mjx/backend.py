@@ -1,0 +1,237 @@
+"""The stateful MJX backend: the backend interface of ``docs/architecture.md`` §4 over the pure core.
+
+It holds one batched :class:`~rewardspec.backends.mjx.core.MjxEnvState` and the
+jitted core functions, compiled once per (num_envs, spec): ``reset(env_ids)``
+and the ``set_*_state`` calls go through a boolean mask, so different env ids
+never recompile.  ``state()`` returns JAX arrays (hand them to torch with
+``rewardspec.backends.to_torch``).  A trainer that wants one fused jit takes
+``backend.functional()`` and ``backend.env_state`` instead.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rewardspec import terrain as terrain_geometry
+from rewardspec.backends import BackendError, _common
+from rewardspec.backends.mjx import model as mjx_model
+from rewardspec.backends.mjx.core import MjxCore, MjxEnvState, as_int_levels
+from rewardspec.state import NUM_JOINTS
+
+
+def resolve_device(device):
+    """``None`` (JAX's default), a ``jax.Device``, or a string ``"cpu"``, ``"gpu"``, ``"cuda"``, ``"cuda:1"``."""
+    import jax
+
+    if device is None or isinstance(device, jax.Device):
+        return device or jax.devices()[0]
+    name, _, index = str(device).partition(":")
+    platform = {"cuda": "gpu", "gpu": "gpu", "cpu": "cpu"}.get(name)
+    if platform is None:
+        raise BackendError(f"mjx: unknown device {device!r}; use cpu, gpu, cuda or cuda:N")
+    try:
+        devices = jax.devices(platform)
+    except RuntimeError:
+        raise BackendError(f"mjx: no JAX {platform} device available for device={device!r}") from None
+    i = int(index or 0)
+    if not 0 <= i < len(devices):
+        raise BackendError(f"mjx: device={device!r} but JAX sees {len(devices)} {platform} device(s)")
+    return devices[i]
+
+
+class MjxBackend:
+    """Batched A1 on MJX: ``num_envs`` independent worlds stepped by one jitted function."""
+
+    name = "mjx"
+
+    def __init__(self, spec, num_envs: int, seed: int = 0, device=None, *, solver_iterations=None, ls_iterations=None):
+        import jax
+
+        try:
+            terrain_geometry.check(spec.terrain)
+            _common.check_control(spec.control)
+            _common.check_randomization(spec.randomization)
+        except ValueError as e:
+            raise BackendError(f"mjx: {e}") from None
+        self.spec, self.num_envs = spec, int(num_envs)
+        self.device = resolve_device(device)
+        mj_model = mjx_model.build_mj_model(spec, solver_iterations=solver_iterations, ls_iterations=ls_iterations)
+        self.layout = mjx_model.layout(mj_model)
+        with jax.default_device(self.device):
+            self.core = MjxCore(spec, mj_model, mjx_model.put_model(mj_model, self.device), self.layout)
+        self.mj_model = mj_model
+        self.env_origins = jax.device_put(np.zeros((self.num_envs, 3), np.float32), self.device)
+        self._rng = np.random.default_rng(seed)
+        donate = (0,) if self.device.platform != "cpu" else ()  # CPU XLA cannot donate buffers
+        self.jit_step = jax.jit(self.core.step, donate_argnums=donate)
+        """Pure ``(MjxEnvState, actions (N, 12)) -> MjxEnvState``, jitted (auto-resets non-finite envs)."""
+        self._jit_init = jax.jit(self.core.init)
+        self._jit_apply_reset = jax.jit(self.core.apply_reset, donate_argnums=donate)
+        self._jit_set_q = jax.jit(self.core.set_q, donate_argnums=donate)
+        self._jit_observe = jax.jit(self.core.observe)
+        # the same draw order as the other backends, so equal seeds give equal factors and spawn states
+        _common.sample_env_factors(self._rng, spec.randomization, spec.terrain, self.num_envs)
+        levels = _common.sample_spawn_levels(self._rng, spec.terrain, self.num_envs).astype(np.int32)
+        key = jax.device_put(jax.random.PRNGKey(seed), self.device)
+        self._state = self._jit_init(key, jax.device_put(levels, self.device))
+        self._obs = None
+        self.reset()
+
+    # ------------------------------------------------------------------ pure handles
+    def functional(self):
+        """``(reset_fn(state, mask), step_fn(state, actions), observe_fn(state))`` — pure, un-jitted."""
+        return self.core.functional()
+
+    @property
+    def env_state(self) -> MjxEnvState:
+        """The batched pure state (a pytree); assign a new one after stepping it functionally."""
+        return self._state
+
+    @env_state.setter
+    def env_state(self, value: MjxEnvState) -> None:
+        self._state, self._obs = value, None
+
+    # ------------------------------------------------------------------ interface
+    @property
+    def env_factors(self):
+        """``(N, 19)`` float32 JAX array, layout :data:`rewardspec.state.ENV_FACTOR_NAMES`."""
+        return self._state.env_factors
+
+    @property
+    def spawn_level(self):
+        """``(N,)`` int32 JAX array: the ring each env spawns on at its next reset (writable)."""
+        return self._state.spawn_level
+
+    @spawn_level.setter
+    def spawn_level(self, levels) -> None:
+        import jax
+
+        arr = as_int_levels(self._host(levels), self.num_envs)
+        top = terrain_geometry.num_levels(self.spec.terrain)
+        if arr.min() < 0 or arr.max() > top:
+            raise BackendError(f"mjx: spawn_level must lie in [0, {top}], got {arr.min()}..{arr.max()}")
+        self._state = self._state._replace(spawn_level=jax.device_put(arr, self.device))
+
+    @property
+    def num_nonfinite_resets(self) -> int:
+        """Envs reset because their state went non-finite or exploded (|qvel| > 1e3), since construction."""
+        return int(self._state.nonfinite.sum())
+
+    def reset(self, env_ids=None) -> None:
+        """Re-spawn ``env_ids`` (all if None) on ring ``spawn_level``: new env factors, init state + noise.
+
+        Draws come from ``_common``'s numpy sampler (seeded like the other backends).
+        """
+        ids = self._ids(env_ids)
+        if ids.size == 0:
+            return
+        spec = self.spec
+        factors = np.array(self._state.env_factors)
+        factors[ids] = _common.sample_env_factors(self._rng, spec.randomization, spec.terrain, len(ids))
+        levels = np.asarray(self._state.spawn_level)[ids]
+        init = _common.sample_init_state(self._rng, spec.init, spec.terrain, levels)
+        qpos, qvel = self._host_q()
+        self._fill_root(qpos, qvel, ids, init.pos, init.quat, init.lin_vel, init.ang_vel)
+        qpos[np.ix_(ids, self.layout.qpos_idx)] = init.dof_pos
+        qvel[np.ix_(ids, self.layout.qvel_idx)] = init.dof_vel
+        mask = self._mask(ids)
+        self._state = self._jit_apply_reset(self._state, mask, qpos, qvel, factors.astype(np.float32))
+        self._obs = None
+
+    def step(self, actions) -> None:
+        """Apply ``(N, 12)`` actions (JAX, numpy or torch) for ``decimation`` physics steps."""
+        a = self._actions(actions)
+        self._state = self.jit_step(self._state, a)
+        self._obs = None
+
+    def state(self) -> dict:
+        """Every schema field as a float32 JAX array with the env axis first (cached until the next change)."""
+        if self._obs is None:
+            self._obs = self._jit_observe(self._state)
+        return self._obs
+
+    def set_root_state(self, pos, quat_wxyz, lin_vel_world, ang_vel_world, env_ids=None) -> None:
+        """Place trunks (``pos`` relative to the env origin, world-frame velocities) of ``env_ids`` (all if None)."""
+        ids = self._ids(env_ids)
+        n = len(ids)
+        pos, quat = self._arg(pos, (n, 3), "pos"), self._arg(quat_wxyz, (n, 4), "quat_wxyz")
+        lin, ang = self._arg(lin_vel_world, (n, 3), "lin_vel_world"), self._arg(ang_vel_world, (n, 3), "ang_vel_world")
+        norms = np.linalg.norm(quat, axis=1)
+        if not (norms > 1e-9).all():
+            raise BackendError("mjx: set_root_state got a zero quaternion")
+        qpos, qvel = self._host_q()
+        self._fill_root(qpos, qvel, ids, pos, quat / norms[:, None], lin, ang)
+        self._set_q(ids, qpos, qvel)
+
+    def set_dof_state(self, pos, vel, env_ids=None) -> None:
+        """Set joint positions/velocities ``(n, 12)`` (canonical order) of ``env_ids`` (all if None)."""
+        ids = self._ids(env_ids)
+        pos, vel = self._arg(pos, (len(ids), NUM_JOINTS), "pos"), self._arg(vel, (len(ids), NUM_JOINTS), "vel")
+        qpos, qvel = self._host_q()
+        qpos[np.ix_(ids, self.layout.qpos_idx)] = pos
+        qvel[np.ix_(ids, self.layout.qvel_idx)] = vel
+        self._set_q(ids, qpos, qvel)
+
+    def qpos(self) -> np.ndarray:
+        """``(N, 19)`` float64 numpy in MuJoCo layout (free joint pos, quat wxyz, joints in model order)."""
+        return np.asarray(self._state.data.qpos, dtype=np.float64)
+
+    def batched_model(self):
+        """``(mjx.Model, in_axes)`` with the per-env randomised fields (see :func:`model.batched_model`)."""
+        return mjx_model.batched_model(self.core.mx, self.layout, self._state.env_factors)
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _host(x) -> np.ndarray:
+        if hasattr(x, "detach"):  # torch
+            x = x.detach().cpu().numpy()
+        return np.asarray(x)
+
+    def _arg(self, x, shape, what: str) -> np.ndarray:
+        a = np.asarray(self._host(x), dtype=np.float64)
+        if a.shape != shape:
+            raise BackendError(f"mjx: {what} must have shape {shape}, got {a.shape}")
+        if not np.isfinite(a).all():
+            raise BackendError(f"mjx: {what} contains non-finite values")
+        return a
+
+    def _ids(self, env_ids) -> np.ndarray:
+        if env_ids is None:
+            return np.arange(self.num_envs)
+        ids = np.unique(np.asarray(self._host(env_ids), dtype=np.int64).reshape(-1))
+        if ids.size and (ids[0] < 0 or ids[-1] >= self.num_envs):
+            raise BackendError(f"mjx: env_ids must lie in [0, {self.num_envs}), got {ids.tolist()}")
+        return ids
+
+    def _mask(self, ids) -> np.ndarray:
+        mask = np.zeros(self.num_envs, bool)
+        mask[ids] = True
+        return mask
+
+    def _host_q(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.array(self._state.data.qpos, np.float64), np.array(self._state.data.qvel, np.float64)
+
+    def _fill_root(self, qpos, qvel, ids, pos, quat, lin_world, ang_world) -> None:
+        q, v = self.layout.root_q, self.layout.root_v
+        qpos[ids, q : q + 3] = pos
+        qpos[ids, q + 3 : q + 7] = quat
+        qvel[ids, v : v + 3] = lin_world
+        qvel[ids, v + 3 : v + 6] = _common.world_to_body(np, quat, ang_world)  # free joint: body-frame omega
+
+    def _set_q(self, ids, qpos, qvel) -> None:
+        if ids.size:
+            mask = self._mask(ids)
+            self._state = self._jit_set_q(self._state, mask, qpos.astype(np.float32), qvel.astype(np.float32))
+            self._obs = None
+
+    def _actions(self, actions):
+        import jax
+        import jax.numpy as jnp
+
+        if hasattr(actions, "__dlpack__") and hasattr(actions, "detach"):  # torch: zero-copy on the same device
+            actions = jax.dlpack.from_dlpack(actions.detach().contiguous())
+        a = jnp.asarray(actions, jnp.float32)
+        if a.shape != (self.num_envs, NUM_JOINTS):
+            raise BackendError(f"mjx: actions must have shape ({self.num_envs}, {NUM_JOINTS}), got {a.shape}")
+        return jax.device_put(a, self.device)
+

@@ -1,0 +1,119 @@
+"""The A1 as an MJX model: the shared MuJoCo builder, MJX-only contact limits, and per-env model fields.
+
+The robot and terrain come from :func:`rewardspec.robot.a1.build_spec` (the one
+description every backend uses, feet-only contacts).  MJX adds only what MJX
+needs: ``max_contact_points`` (MJX evaluates every foot/terrain pair each step;
+only the most penetrating ones enter the constraint solver, so a 10-level pit
+costs about as much as a plane) and, optionally, fewer solver iterations.
+
+Randomisation (RMA env factors) is applied as Playground's ``domain_randomize``
+does: a few model fields become per-env arrays.  :func:`randomized_model` builds
+one env's model from its ``env_factors`` row (used inside ``vmap``), and
+:func:`batched_model` returns the whole batch and its ``in_axes`` tree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from rewardspec.backends import _common
+from rewardspec.robot import a1
+
+if TYPE_CHECKING:  # jax / mujoco are imported lazily
+    import mujoco
+    from mujoco import mjx
+
+CONTACTS_PER_FOOT = 3
+"""Foot/terrain contacts kept per foot after MJX's collision pass (a sphere on a stair corner touches 3 boxes)."""
+
+RANDOMIZED_FIELDS = ("geom_friction", "body_mass", "body_ipos")
+"""The model fields that carry a leading env axis in :func:`batched_model`."""
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Static indices into the compiled model (numpy ints), all in canonical joint / leg order."""
+
+    qpos_idx: np.ndarray  # (12,) qpos address of each canonical joint
+    qvel_idx: np.ndarray  # (12,) qvel address of each canonical joint
+    act_idx: np.ndarray  # (12,) actuator id of each canonical joint
+    root_q: int  # qpos address of the free joint (pos 0:3, quat wxyz 3:7)
+    root_v: int  # qvel address of the free joint (world lin vel 0:3, body ang vel 3:6)
+    trunk: int  # trunk body id
+    foot_geoms: np.ndarray  # (4,) foot sphere geom ids
+    nq: int
+    nv: int
+    nu: int
+
+
+def build_mj_model(spec, *, solver_iterations: int | None = None, ls_iterations: int | None = None):
+    """The MuJoCo ``MjModel`` MJX runs: the shared A1 on ``spec.terrain`` with ``spec.control.sim_dt``.
+
+    ``solver_iterations`` / ``ls_iterations`` override MuJoCo's defaults (100 / 50)
+    when given; MJX's Newton solver stops early on convergence either way.
+    """
+    mj_spec = a1.build_spec(spec.terrain, contacts="feet", control=spec.control)
+    mj_spec.add_numeric(name="max_contact_points", data=[CONTACTS_PER_FOOT * len(a1.FOOT_GEOMS)])
+    if solver_iterations is not None:
+        mj_spec.option.iterations = int(solver_iterations)
+    if ls_iterations is not None:
+        mj_spec.option.ls_iterations = int(ls_iterations)
+    return mj_spec.compile()
+
+
+def layout(mj_model: mujoco.MjModel) -> Layout:
+    """Look every index up by name (never by position)."""
+    root_q, root_v = a1.root_adr(mj_model)
+    return Layout(
+        qpos_idx=a1.qpos_indices(mj_model),
+        qvel_idx=a1.qvel_indices(mj_model),
+        act_idx=a1.actuator_indices(mj_model),
+        root_q=root_q,
+        root_v=root_v,
+        trunk=int(a1.body_ids(mj_model, [a1.TRUNK_BODY])[0]),
+        foot_geoms=a1.geom_ids(mj_model, a1.FOOT_GEOMS),
+        nq=int(mj_model.nq),
+        nv=int(mj_model.nv),
+        nu=int(mj_model.nu),
+    )
+
+
+def put_model(mj_model: mujoco.MjModel, device=None) -> mjx.Model:
+    """``mjx.put_model`` with the pure-JAX implementation (float32) on ``device``."""
+    from mujoco import mjx
+
+    return mjx.put_model(mj_model, device=device, impl="jax")
+
+
+def randomized_model(mx: mjx.Model, lay: Layout, env_factors) -> mjx.Model:
+    """One env's model: ``mx`` with the friction, payload and CoM offset of its ``(19,)`` ``env_factors``.
+
+    Foot geoms carry the contact friction (they have contact priority over the
+    terrain, see :mod:`rewardspec.robot.a1`); inertia-derived constants such as
+    ``body_invweight0`` stay nominal, as in Playground's ``domain_randomize``.
+    """
+    # ground friction: the sliding coefficient of every foot sphere
+    friction = mx.geom_friction.at[lay.foot_geoms, 0].set(env_factors[_common.FRICTION])
+    # payload: a point mass added at the trunk's centre of mass
+    mass = mx.body_mass.at[lay.trunk].add(env_factors[_common.PAYLOAD])
+    # CoM offset: the trunk's centre of mass shifted in the trunk frame
+    ipos = mx.body_ipos.at[lay.trunk].add(env_factors[_common.COM])
+    return mx.replace(geom_friction=friction, body_mass=mass, body_ipos=ipos)
+
+
+def batched_model(mx: mjx.Model, lay: Layout, env_factors):
+    """``(model, in_axes)``: ``mx`` with :data:`RANDOMIZED_FIELDS` batched over envs, for ``vmap(in_axes=...)``.
+
+    ``env_factors`` is ``(N, 19)``.  Equivalent to calling :func:`randomized_model`
+    inside ``vmap``; exposed so tests and tools can inspect the per-env fields.
+    """
+    import jax
+
+    per_env = jax.vmap(lambda f: randomized_model(mx, lay, f))(env_factors)
+    fields = {k: getattr(per_env, k) for k in RANDOMIZED_FIELDS}
+    in_axes = jax.tree_util.tree_map(lambda _: None, mx)
+    in_axes = in_axes.replace(**dict.fromkeys(RANDOMIZED_FIELDS, 0))
+    return mx.replace(**fields), in_axes
