@@ -2,8 +2,10 @@
 
 ``load(path)`` reads and checks a YAML spec (see ``docs/specs.md``);
 ``compile(spec, target)`` returns a :class:`Compiled`.  The Python twin of the
-YAML syntax lives here too: ``S`` (state, ``S.commands``, ``S.dt``), ``P`` (a
-param), the functions (``square``, ``clip``, ...) and ``spec(...)``.
+YAML syntax lives here too: ``S`` (state fields, ``S.commands.NAME``,
+``S.dt``), ``P("name")`` (a param), the expression functions (``square``,
+``clip``, ``sum``, ...; note that ``sum``/``min``/``max``/``abs``/``any``/``all``
+here build expressions, they are not Python's builtins) and ``spec(...)``.
 """
 
 from __future__ import annotations
@@ -11,8 +13,39 @@ from __future__ import annotations
 from rewardspec.dsl.compiler import Compiled, compile_spec
 from rewardspec.dsl.errors import SpecError
 from rewardspec.dsl.loader import load, load_text
+from rewardspec.dsl.pydsl import (
+    Expr,
+    P,
+    S,
+    abs,
+    all,
+    any,
+    clip,
+    env_mean,
+    exp,
+    log,
+    max,
+    maximum,
+    mean,
+    min,
+    minimum,
+    norm,
+    spec,
+    sqrt,
+    square,
+    sum,
+    tanh,
+    term,
+    termination,
+    where,
+)
 
-__all__ = ["load", "load_text", "compile", "Compiled", "SpecError"]
+__all__ = [
+    "load", "load_text", "compile", "Compiled", "SpecError",
+    "S", "P", "Expr", "spec", "term", "termination",
+    "square", "abs", "exp", "log", "sqrt", "tanh", "clip", "minimum", "maximum", "where",
+    "sum", "mean", "max", "min", "norm", "any", "all", "env_mean",
+]
 
 
 def compile(spec, target: str = "jax") -> Compiled:  # noqa: A001 - the product's verb

@@ -64,7 +64,7 @@ class FieldRef(Node):
 @dataclass(frozen=True)
 class ParamRef(Node):
     name: str
-    value: float
+    value: float | None = _meta()  # resolved from the scope; not part of the structure
     col: int | None = _meta()
     t: Type | None = _meta()
 
@@ -78,7 +78,7 @@ class CommandRef(Node):
 
 @dataclass(frozen=True)
 class Dt(Node):
-    value: float
+    value: float | None = _meta()  # the spec's control.dt
     col: int | None = _meta()
     t: Type | None = _meta()
 
