@@ -72,9 +72,7 @@ class PyBulletBackend:
         self._inertial_pos = np.zeros((n, 3))
         self._inertial_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
         self._mj_order = None  # canonical -> MuJoCo qpos order, built on the first qpos() call
-        self.spawn_level = torch.as_tensor(
-            _common.sample_spawn_levels(self._rng, spec.terrain, n), dtype=torch.long
-        )
+        self.spawn_level = torch.as_tensor(_common.sample_spawn_levels(self._rng, spec.terrain, n), dtype=torch.long)
         self.env_origins = torch.zeros(n, 3)  # every env is its own world, centred on the terrain
         self.num_nonfinite_resets = 0
         self._cache = None
@@ -179,7 +177,11 @@ class PyBulletBackend:
         raw = self._read_raw_bases()
         ang_vel = raw[:, 10:13]
         pos, quat, lin_vel = frames.inertial_to_link(
-            raw[:, 0:3], frames.xyzw_to_wxyz(raw[:, 3:7]), raw[:, 7:10], ang_vel, self._inertial_pos,
+            raw[:, 0:3],
+            frames.xyzw_to_wxyz(raw[:, 3:7]),
+            raw[:, 7:10],
+            ang_vel,
+            self._inertial_pos,
             self._inertial_quat,
         )
         return pos, quat, lin_vel, ang_vel

@@ -16,7 +16,8 @@ PyBullet quirks handled here:
   URDF with the trunk's ``<inertial><origin>`` and ``<mass>`` changed.  Payload
   alone uses ``changeDynamics(mass=...)``.  Inertia tensors stay the URDF's.
 * URDF inertias are only honoured with ``URDF_USE_INERTIA_FROM_FILE``; links get
-  PyBullet's default 0.04 linear/angular damping, set to 0 here (MuJoCo has none).
+  PyBullet's default 0.04 linear/angular damping, set to 0 here (MuJoCo has none),
+  and joint speeds are clamped to 100 rad/s unless ``maxJointVelocity`` is raised.
 * The default velocity motors are disabled; torques go in ``TORQUE_CONTROL``
   (not clipped to the URDF effort limits, so rewardspec's clip is the only one).
 * Contact friction is the *product* of the two bodies' ``lateralFriction``: the
@@ -33,6 +34,7 @@ import re
 import numpy as np
 
 TRUNK = "trunk"
+MAX_JOINT_VELOCITY = 1e5  # rad/s; PyBullet clamps at 100 by default, MuJoCo never (explosions must show)
 
 
 def strip_visuals(urdf_text: str) -> str:
@@ -131,7 +133,14 @@ class World:
             self.robot, self.joints, p.VELOCITY_CONTROL, forces=[0.0] * len(self.joints), physicsClientId=cid
         )
         for link in range(-1, p.getNumJoints(self.robot, physicsClientId=cid)):
-            p.changeDynamics(self.robot, link, linearDamping=0.0, angularDamping=0.0, physicsClientId=cid)
+            p.changeDynamics(
+                self.robot,
+                link,
+                linearDamping=0.0,
+                angularDamping=0.0,
+                maxJointVelocity=MAX_JOINT_VELOCITY,
+                physicsClientId=cid,
+            )
             foot = link in self.feet
             # feet collide with the terrain (group 1, mask 1); every other link collides with nothing
             p.setCollisionFilterGroupMask(self.robot, link, int(foot), int(foot), physicsClientId=cid)

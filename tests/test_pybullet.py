@@ -1,0 +1,291 @@
+"""PyBullet backend: model equals the URDF, frames equal MuJoCo's, randomisation, faults, schema."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rewardspec import state as schema
+from rewardspec.backends import make
+from rewardspec.backends.pybullet import frames
+from rewardspec.backends.pybullet.world import patch_trunk_inertial, strip_visuals
+from rewardspec.robot import a1, kinematics
+from rewardspec.spec import Control, Init, Randomization, Spec, Terrain
+
+BIPEDAL_JOINTS = {
+    **{f"{leg}_hip": 0.2 for leg in ("FR", "FL")},
+    **{f"{leg}_hip": 0.7 for leg in ("RR", "RL")},
+    **{f"{leg}_thigh": -1.0 for leg in ("FR", "FL")},
+    **{f"{leg}_thigh": 1.5 for leg in ("RR", "RL")},
+    **{f"{leg}_calf": -2.2 for leg in ("FR", "FL")},
+    **{f"{leg}_calf": -0.8 for leg in ("RR", "RL")},
+}
+BIPEDAL_QUAT = (1.0, 0.0, -1.0, 0.0)  # the report's xyzw (0, -1, 0, 1): nose up
+
+
+def make_spec(terrain=None, randomization=None, init=None) -> Spec:
+    init = init or Init(base_quat_wxyz=BIPEDAL_QUAT, joints=BIPEDAL_JOINTS)
+    return Spec(
+        name="test",
+        robot="a1",
+        control=Control(),
+        init=init,
+        commands={},
+        rewards={},
+        terminations={},
+        terrain=terrain or Terrain(),
+        randomization=randomization or Randomization(),
+    )
+
+
+RANDOM = Randomization(
+    friction=(0.5, 1.5),
+    payload=(-0.5, 2.0),
+    com_offset=(-0.03, 0.03),
+    motor_strength=(0.8, 1.2),
+    kp_factor=(0.8, 1.2),
+    kd_factor=(0.8, 1.2),
+)
+
+
+@pytest.fixture(scope="module")
+def plain():
+    b = make("pybullet", make_spec(), 4, seed=0)
+    yield b
+    b.close()
+
+
+@pytest.fixture(scope="module")
+def randomized():
+    b = make("pybullet", make_spec(Terrain(type="pit_stairs", max_init_level=3), RANDOM), 6, seed=1)
+    yield b
+    b.close()
+
+
+@pytest.fixture(scope="module")
+def mj_model():
+    return a1.build_model(Control(), Terrain())
+
+
+def random_states(rng, n):
+    """Random root/joint states: random orientations (the first one bipedal), joints inside their limits."""
+    quat = rng.normal(size=(n, 4))
+    quat[0] = BIPEDAL_QUAT
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    lo = np.array([a1.urdf().joints[a1.MJ_JOINT[j]].lower for j in schema.JOINT_NAMES])
+    hi = np.array([a1.urdf().joints[a1.MJ_JOINT[j]].upper for j in schema.JOINT_NAMES])
+    return dict(
+        pos=rng.uniform(-0.5, 0.5, (n, 3)) + [0.0, 0.0, 0.8],
+        quat=quat,
+        lin=rng.normal(size=(n, 3)),
+        ang=rng.normal(size=(n, 3)) * 2.0,
+        q=rng.uniform(lo + 0.05, hi - 0.05, (n, 12)),
+        qd=rng.normal(size=(n, 12)) * 3.0,
+    )
+
+
+def set_states(b, s):
+    b.set_root_state(s["pos"], s["quat"], s["lin"], s["ang"])
+    b.set_dof_state(s["q"], s["qd"])
+
+
+# ------------------------------------------------------------------ the model equals the URDF
+
+
+def test_masses_inertias_and_limits_match_the_urdf(plain):
+    w = plain.worlds[0]
+    p, robot = w.p, a1.urdf()
+    names = {p.getJointInfo(w.robot, j, physicsClientId=w.cid)[12].decode(): j for j in range(21)}
+    names[a1.TRUNK_BODY] = -1
+    for link_name, link in robot.links.items():
+        info = p.getDynamicsInfo(w.robot, names[link_name], physicsClientId=w.cid)
+        assert info[0] == pytest.approx(link.mass, abs=1e-12), link_name
+        # PyBullet diagonalises the inertia: the principal moments must be the URDF tensor's eigenvalues
+        np.testing.assert_allclose(sorted(info[2]), np.linalg.eigvalsh(link.inertia), rtol=1e-6, atol=1e-12)
+        np.testing.assert_allclose(info[3], link.com, atol=1e-12)
+    for j, name in enumerate(a1.JOINT_NAMES_MJ):
+        info = p.getJointInfo(w.robot, w.joints[j], physicsClientId=w.cid)
+        assert info[1].decode() == name
+        assert (info[8], info[9]) == pytest.approx((robot.joints[name].lower, robot.joints[name].upper))
+
+
+def test_engine_kinematics_match_the_closed_form_and_mujoco(plain, mj_model):
+    """PyBullet's foot positions == closed-form FK == MuJoCo's, for random poses (link lengths, joint order)."""
+    import mujoco
+
+    s = random_states(np.random.default_rng(0), plain.num_envs)
+    set_states(plain, s)
+    feet, _ = plain.engine_feet()
+    closed = kinematics.to_world(np, s["pos"], s["quat"], kinematics.foot_positions_local(np, s["q"]))
+    np.testing.assert_allclose(feet, closed, atol=1e-6)
+    data = mujoco.MjData(mj_model)
+    toes = a1.body_ids(mj_model, a1.FOOT_BODIES)
+    qadr = a1.qpos_indices(mj_model)
+    for i in range(plain.num_envs):
+        data.qpos[0:3], data.qpos[3:7], data.qpos[qadr] = s["pos"][i], s["quat"][i], s["q"][i]
+        mujoco.mj_kinematics(mj_model, data)
+        np.testing.assert_allclose(feet[i], data.xpos[toes], atol=1e-6)
+
+
+def test_set_state_round_trips_through_the_inertial_frame(randomized):
+    """With CoM offsets (re-loaded URDFs) the trunk link pose and velocities come back exactly."""
+    s = random_states(np.random.default_rng(1), randomized.num_envs)
+    set_states(randomized, s)
+    st = randomized.state()
+    np.testing.assert_allclose(st["base_pos"].numpy(), s["pos"], atol=1e-6)
+    sign = np.sign((st["base_quat"].numpy() * s["quat"]).sum(axis=1, keepdims=True))
+    np.testing.assert_allclose(st["base_quat"].numpy() * sign, s["quat"], atol=1e-6)
+    np.testing.assert_allclose(st["base_lin_vel"].numpy(), frames.quat_rotate_inverse(s["quat"], s["lin"]), atol=1e-5)
+    np.testing.assert_allclose(st["base_ang_vel"].numpy(), frames.quat_rotate_inverse(s["quat"], s["ang"]), atol=1e-5)
+    np.testing.assert_allclose(st["dof_pos"].numpy(), s["q"], atol=1e-6)
+    np.testing.assert_allclose(st["dof_vel"].numpy(), s["qd"], atol=1e-5)
+
+
+def test_link_velocities_match_mujoco(plain, mj_model):
+    """World velocity of every foot (base twist + joint rates) agrees with MuJoCo: same velocity conventions."""
+    import mujoco
+
+    s = random_states(np.random.default_rng(2), plain.num_envs)
+    set_states(plain, s)
+    data = mujoco.MjData(mj_model)
+    toes = a1.body_ids(mj_model, a1.FOOT_BODIES)
+    qadr, vadr = a1.qpos_indices(mj_model), a1.qvel_indices(mj_model)
+    vel6 = np.zeros(6)
+    for i, w in enumerate(plain.worlds):
+        data.qpos[0:3], data.qpos[3:7], data.qpos[qadr] = s["pos"][i], s["quat"][i], s["q"][i]
+        data.qvel[0:3], data.qvel[3:6] = (
+            s["lin"][i],
+            frames.quat_rotate_inverse(s["quat"][i : i + 1], s["ang"][i : i + 1])[0],
+        )
+        data.qvel[vadr] = s["qd"][i]
+        mujoco.mj_forward(mj_model, data)
+        links = w.p.getLinkStates(
+            w.robot, w.feet, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=w.cid
+        )
+        for leg, body in enumerate(toes):
+            mujoco.mj_objectVelocity(mj_model, data, mujoco.mjtObj.mjOBJ_BODY, body, vel6, 0)  # world frame
+            np.testing.assert_allclose(links[leg][6], vel6[3:], atol=1e-6)
+            np.testing.assert_allclose(links[leg][7], vel6[:3], atol=1e-6)
+
+
+def test_flight_dynamics_match_mujoco(mj_model):
+    """In the air, 0.2 s of identical PD control away from the joint limits matches MuJoCo to 1e-6.
+
+    Same masses, inertias, gravity, PD law and (semi-implicit Euler) integration;
+    joint limits are excluded because the engines enforce them differently (see the
+    consistency report's rollout divergence).
+    """
+    import mujoco
+
+    quadruped = {f"{leg}_{k}": v for leg in schema.LEG_NAMES for k, v in (("hip", 0.0), ("thigh", 0.8), ("calf", -1.5))}
+    b = make("pybullet", make_spec(init=Init(joints=quadruped)), 1, seed=0)
+    rng = np.random.default_rng(3)
+    s = random_states(rng, 1)
+    s["pos"][:, 2] = 3.0
+    s["q"] = np.array(b.spec.init.default_dof_pos)[None] + rng.uniform(-0.2, 0.2, (1, 12))
+    set_states(b, s)
+    data = mujoco.MjData(mj_model)
+    qadr, vadr, act = a1.qpos_indices(mj_model), a1.qvel_indices(mj_model), a1.actuator_indices(mj_model)
+    data.qpos[0:3], data.qpos[3:7], data.qpos[qadr] = s["pos"][0], s["quat"][0], s["q"][0]
+    data.qvel[0:3], data.qvel[3:6] = s["lin"][0], frames.quat_rotate_inverse(s["quat"], s["ang"])[0]
+    data.qvel[vadr] = s["qd"][0]
+    actions = rng.uniform(-1, 1, (1, 12))
+    ctrl = b.spec.control
+    q0 = np.array(b.spec.init.default_dof_pos)
+    for _ in range(10):
+        b.step(torch.as_tensor(actions))
+        for _ in range(ctrl.decimation):
+            q, qd = data.qpos[qadr], data.qvel[vadr]
+            data.ctrl[act] = np.clip(ctrl.kp * (ctrl.action_scale * actions[0] + q0 - q) - ctrl.kd * qd, -33.5, 33.5)
+            mujoco.mj_step(mj_model, data)
+            assert data.nefc == 0  # no joint limit, no contact: pure rigid-body dynamics
+    np.testing.assert_allclose(b._q[0], data.qpos[qadr], atol=1e-6)
+    np.testing.assert_allclose(b._qd[0], data.qvel[vadr], atol=1e-5)
+    pos, quat, lin, _ = b._read_bases()
+    np.testing.assert_allclose(pos[0], data.qpos[0:3], atol=1e-4)  # base integrated at the CoM vs origin
+    np.testing.assert_allclose(lin[0], data.qvel[0:3], atol=1e-4)
+    b.close()
+
+
+# ------------------------------------------------------------------ randomisation, resets, faults
+
+
+def test_env_factors_are_applied_to_the_engine(randomized):
+    f = randomized.env_factors.numpy().astype(np.float64)
+    assert f.shape == (randomized.num_envs, schema.NUM_ENV_FACTORS)
+    trunk = a1.urdf().links[a1.TRUNK_BODY]
+    for i, w in enumerate(randomized.worlds):
+        base = w.p.getDynamicsInfo(w.robot, -1, physicsClientId=w.cid)
+        assert base[0] == pytest.approx(trunk.mass + f[i, 1], rel=1e-6)
+        np.testing.assert_allclose(base[3], np.array(trunk.com) + f[i, 2:5], atol=1e-6)
+        foot = w.p.getDynamicsInfo(w.robot, w.feet[0], physicsClientId=w.cid)
+        assert foot[1] == pytest.approx(f[i, 0], rel=1e-6)
+    assert len(set(np.round(f[:, 0], 6))) == randomized.num_envs  # drawn per env
+
+
+def test_spawn_on_the_curriculum_ring(randomized):
+    randomized.spawn_level[:] = torch.arange(randomized.num_envs) % 4
+    randomized.reset()
+    st = randomized.state()
+    np.testing.assert_array_equal(st["terrain_level"].numpy(), randomized.spawn_level.numpy())
+    np.testing.assert_allclose(st["base_height"].numpy(), a1.initial_base_z(randomized.spec.init), atol=1e-6)
+    np.testing.assert_allclose(st["height_interval"].numpy(), 0.15)
+
+
+def test_reset_of_some_envs_leaves_the_others(plain):
+    plain.reset()
+    for _ in range(3):
+        plain.step(torch.zeros(plain.num_envs, 12))
+    before = plain.state()
+    plain.reset(torch.tensor([1]))
+    after = plain.state()
+    for k in ("base_pos", "dof_pos", "dof_vel"):
+        torch.testing.assert_close(after[k][[0, 2, 3]], before[k][[0, 2, 3]])
+    assert not torch.equal(after["dof_vel"][1], before["dof_vel"][1])
+
+
+def test_exploding_env_is_reset_and_counted(plain):
+    plain.reset()
+    n0 = plain.num_nonfinite_resets
+    s = random_states(np.random.default_rng(4), plain.num_envs)
+    s["qd"][2] = 5e3
+    set_states(plain, s)
+    plain.step(torch.zeros(plain.num_envs, 12))
+    assert plain.num_nonfinite_resets == n0 + 1
+    st = plain.state()
+    assert all(torch.isfinite(v).all() for v in st.values())
+    assert st["dof_vel"][2].abs().max() < 1e3
+
+
+def test_many_steps_keep_the_schema(randomized):
+    randomized.reset()
+    gen = torch.Generator().manual_seed(0)
+    for t in range(40):
+        randomized.step(torch.rand(randomized.num_envs, 12, generator=gen) * 4 - 2)
+        if t % 10 == 9:
+            randomized.reset(torch.tensor([t % randomized.num_envs]))
+        st = randomized.state()
+        assert set(st) == set(schema.FIELDS)
+        for name, f in schema.FIELDS.items():
+            assert st[name].shape == (randomized.num_envs, *f.shape), name
+            assert st[name].dtype == torch.float32, name
+            assert torch.isfinite(st[name]).all(), name
+
+
+def test_bad_arguments_give_one_line_errors(plain):
+    with pytest.raises(ValueError, match=r"actions must have shape \(4, 12\)"):
+        plain.step(torch.zeros(3, 12))
+    with pytest.raises(ValueError, match=r"env_ids must lie in \[0, 4\)"):
+        plain.reset([7])
+    with pytest.raises(ValueError, match="terrain.type"):
+        make("pybullet", make_spec(Terrain(type="hills")), 1)
+
+
+def test_urdf_patching():
+    with open(a1.urdf_path()) as f:
+        text = strip_visuals(f.read())
+    assert "<visual>" not in text and "<collision>" in text
+    patched = patch_trunk_inertial(text, 5.5, (0.1, -0.2, 0.3))
+    assert '<mass value="5.5"/>' in patched and 'xyz="0.1 -0.2 0.3"' in patched
+    assert patched.count("<mass") == text.count("<mass")
