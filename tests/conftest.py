@@ -7,7 +7,7 @@ os.environ["XLA_FLAGS"] = (
     os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_concurrency_optimized_scheduler=false"
 )
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-os.environ.setdefault("MUJOCO_GL", "egl")  # osmesa has no libOSMesa here: importing mujoco fails
+os.environ.setdefault("MUJOCO_GL", "osmesa")  # headless CPU rendering; scripts/test.sh installs libosmesa6
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 _CACHE = ROOT / ".jax_cache"
