@@ -23,8 +23,8 @@ import numpy as np
 
 from rewardspec import terrain as terrain_geometry
 from rewardspec.robot import a1
-from rewardspec.robot.kinematics import leg_points_local, quat_rotate, quat_rotate_inverse, to_world
-from rewardspec.state import ENV_FACTOR_NAMES, JOINT_NAMES, NUM_ENV_FACTORS, NUM_LEGS
+from rewardspec.robot.kinematics import const, leg_points_local, quat_rotate, quat_rotate_inverse, to_world
+from rewardspec.state import ENV_FACTOR_NAMES, JOINT_NAMES, NUM_ENV_FACTORS
 
 FRICTION = ENV_FACTOR_NAMES.index("friction")
 PAYLOAD = ENV_FACTOR_NAMES.index("payload")
@@ -50,6 +50,8 @@ __all__ = [
     "check_randomization",
     "curriculum_update",
     "nonfinite_envs",
+    "pd_gains",
+    "pd_targets",
     "pd_torques",
     "quat_mul",
     "quat_rotate",
@@ -103,17 +105,31 @@ def randomization_is_trivial(rand) -> bool:
 # --------------------------------------------------------------------------- PD law
 
 
+def pd_gains(control, env_factors):
+    """Effective per-env, per-joint gains ``(kp_eff, kd_eff)``, each ``(N, 12)``, from ``env_factors`` ``(N, 19)``.
+
+    ``kp_eff = motor_strength * kp * kp_factor`` and ``kd_eff = motor_strength * kd * kd_factor``.
+    """
+    ms = env_factors[:, MOTOR_STRENGTH]
+    kp_eff = ms * (control.kp * env_factors[:, KP_FACTOR : KP_FACTOR + 1])
+    kd_eff = ms * (control.kd * env_factors[:, KD_FACTOR : KD_FACTOR + 1])
+    return kp_eff, kd_eff
+
+
+def pd_targets(xp, actions, default_dof_pos, control):
+    """Joint position targets ``action_scale * clip(a, +-clip_actions) + q0`` (constant over a policy step)."""
+    return control.action_scale * xp.clip(actions, -control.clip_actions, control.clip_actions) + default_dof_pos
+
+
 def pd_torques(xp, actions, dof_pos, dof_vel, default_dof_pos, control, env_factors):
     """The PD law of every backend, per physics step (all arrays ``(N, 12)``, ``env_factors`` ``(N, 19)``).
 
-    ``tau = clip(ms * (kp*kp_f * (action_scale*clip(a) + q0 - q) - kd*kd_f * qd), +-torque_limit)``
+    ``tau = clip(ms * (kp*kp_f * (action_scale*clip(a) + q0 - q) - kd*kd_f * qd), +-torque_limit)``,
+    evaluated as ``clip(kp_eff * (target - q) - kd_eff * qd)`` with :func:`pd_gains` and :func:`pd_targets`.
     """
-    a = xp.clip(actions, -control.clip_actions, control.clip_actions)
-    target = control.action_scale * a + default_dof_pos
-    kp = control.kp * env_factors[:, KP_FACTOR : KP_FACTOR + 1]
-    kd = control.kd * env_factors[:, KD_FACTOR : KD_FACTOR + 1]
-    tau = env_factors[:, MOTOR_STRENGTH] * (kp * (target - dof_pos) - kd * dof_vel)
-    return xp.clip(tau, -control.torque_limit, control.torque_limit)
+    kp_eff, kd_eff = pd_gains(control, env_factors)
+    target = pd_targets(xp, actions, default_dof_pos, control)
+    return xp.clip(kp_eff * (target - dof_pos) - kd_eff * dof_vel, -control.torque_limit, control.torque_limit)
 
 
 # --------------------------------------------------------------------------- sampling
@@ -223,8 +239,8 @@ def curriculum_update(xp, spawn_level, reached_level, fell, terrain):
 def nonfinite_envs(qpos: np.ndarray, qvel: np.ndarray, limit: float = EXPLODE_QVEL) -> np.ndarray:
     """Boolean ``(N,)``: envs whose ``qpos``/``qvel`` are non-finite or ``|qvel| > limit``."""
     with np.errstate(invalid="ignore"):
-        bad = ~np.isfinite(qpos).all(axis=1) | ~np.isfinite(qvel).all(axis=1)
-        return bad | (np.abs(np.nan_to_num(qvel, nan=0.0)) > limit).any(axis=1)
+        ok = (np.abs(qvel) <= limit).all(axis=1) & np.isfinite(qpos).all(axis=1)  # NaN fails both tests
+    return ~ok
 
 
 # --------------------------------------------------------------------------- derived state
@@ -234,7 +250,7 @@ def _height_above(xp, points, terrain):
     return points[..., 2] - terrain_geometry.height_at(xp, points[..., 0], points[..., 1], terrain)
 
 
-def _trunk_corners():
+def _trunk_corners() -> list[tuple[float, float, float]]:
     hx, hy, hz = a1.TRUNK_HALF_EXTENTS
     return [(sx * hx, sy * hy, sz * hz) for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
 
@@ -260,32 +276,29 @@ def canonical_state(
     velocities are already in the body frame; joint arrays are canonical order.
     """
     n = base_pos.shape[0]
-    tol = a1.CONTACT_TOL
-    local = []  # trunk-frame points: per leg knee, foot, thigh probes, calf probes
-    for leg in range(NUM_LEGS):
-        local += leg_points_local(
-            xp, dof_pos, leg, [p for p, _ in a1.THIGH_PROBES], [p for p, _ in a1.CALF_PROBES]
-        )
-    corners = xp.stack([base_pos[:, 0] * 0.0 + c for corner in _trunk_corners() for c in corner], axis=-1)
-    pts = xp.concatenate([xp.stack(local, axis=-2), corners.reshape(n, 8, 3)], axis=-2)
-    heights = _height_above(xp, to_world(xp, base_pos, base_quat, pts), terrain)  # (N, K)
+    thigh_pts = [p for p, _ in a1.THIGH_PROBES]
+    calf_pts = [p for p, _ in a1.CALF_PROBES]
+    legs = leg_points_local(xp, dof_pos, thigh_pts, calf_pts)  # (N, 4, P, 3): foot, knee, thigh.., calf..
+    p = legs.shape[-2]
+    corners = xp.abs(base_pos[:, None, :1]) * 0.0 + const(xp, base_pos, _trunk_corners())  # (N, 8, 3)
+    pts = xp.concatenate([legs.reshape((n, 4 * p, 3)), corners], axis=-2)
+    heights = _height_above(xp, to_world(xp, base_pos, base_quat, pts), terrain)  # (N, 4P + 8)
 
-    per_leg = 2 + len(a1.THIGH_PROBES) + len(a1.CALF_PROBES)
+    # clearance of each probe: height above terrain minus its radius (foot, knee, thigh, calf probes)
+    radii = [a1.FOOT_RADIUS, a1.KNEE_RADIUS] + [r for _, r in a1.THIGH_PROBES] + [r for _, r in a1.CALF_PROBES]
+    gap = heights[:, : 4 * p].reshape((n, 4, p)) - const(xp, base_pos, radii)
+    tol = a1.CONTACT_TOL
     zero = xp.abs(base_pos[:, 0]) * 0.0  # +0.0 with the input's dtype/device
     one = zero + 1.0
-    foot_height = heights[:, 1 : per_leg * NUM_LEGS : per_leg]
-    undesired = zero
-    for leg in range(NUM_LEGS):
-        h = heights[:, per_leg * leg : per_leg * (leg + 1)]
-        thigh = h[:, 0] < a1.KNEE_RADIUS + tol
-        for i, (_, r) in enumerate(a1.THIGH_PROBES):
-            thigh = thigh | (h[:, 2 + i] < r + tol)
-        calf = zero > 0.0  # all False
-        for i, (_, r) in enumerate(a1.CALF_PROBES):
-            calf = calf | (h[:, 2 + len(a1.THIGH_PROBES) + i] < r + tol)
-        undesired = undesired + xp.where(thigh, one, zero) + xp.where(calf, one, zero)
-    trunk = xp.amin(heights[:, per_leg * NUM_LEGS :], axis=-1) < tol
-    undesired = undesired + xp.where(trunk, one, zero)
+    thigh = xp.amin(gap[..., 1 : 2 + len(thigh_pts)], axis=-1) < tol  # knee or thigh probes, (N, 4)
+    calf = xp.amin(gap[..., 2 + len(thigh_pts) :], axis=-1) < tol
+    trunk = xp.amin(heights[:, 4 * p :], axis=-1) < tol
+    undesired = (
+        xp.where(thigh, one[:, None], zero[:, None]).sum(-1)
+        + xp.where(calf, one[:, None], zero[:, None]).sum(-1)
+        + xp.where(trunk, one, zero)
+    )
+    foot_height = heights[:, 0 : 4 * p : p]
 
     gravity = xp.stack([zero, zero, zero - 1.0], axis=-1)
     return {
@@ -301,7 +314,7 @@ def canonical_state(
         "torques": torques,
         "actions": actions,
         "last_actions": last_actions,
-        "foot_contact": xp.where(foot_height < a1.FOOT_RADIUS + tol, one[:, None], zero[:, None]),
+        "foot_contact": xp.where(gap[..., 0] < tol, one[:, None], zero[:, None]),
         "foot_height": foot_height,
         "undesired_contacts": undesired,
         "terrain_level": terrain_geometry.level_at(xp, base_pos[:, 0], base_pos[:, 1], terrain),

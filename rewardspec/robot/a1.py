@@ -140,6 +140,8 @@ def build_spec(
     spec = mujoco.MjSpec.from_string(_urdf_text(visual))
     spec.modelname = "a1"
     spec.option.timestep = float(control.sim_dt)
+    # NaNs must propagate (like MJX) so backends can count and reset exploding envs themselves
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
     spec.body(TRUNK_BODY).add_freejoint(name=ROOT_JOINT)
 
     colliding = {FOOT_BODIES[i]: f"{leg}_foot" for i, leg in enumerate(LEG_NAMES)}

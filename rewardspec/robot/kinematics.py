@@ -42,12 +42,19 @@ def cross(xp, a, b):
     return _stack(xp, [ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
 
 
-def _rot_x(xp, c, s, v):
-    return _stack(xp, [v[..., 0], c * v[..., 1] - s * v[..., 2], s * v[..., 1] + c * v[..., 2]])
+def _rot_x(xp, c, s, v):  # the untouched axis is broadcast against c (batch) too
+    return _stack(xp, [v[..., 0] + 0.0 * c, c * v[..., 1] - s * v[..., 2], s * v[..., 1] + c * v[..., 2]])
 
 
 def _rot_y(xp, c, s, v):
-    return _stack(xp, [c * v[..., 0] + s * v[..., 2], v[..., 1], -s * v[..., 0] + c * v[..., 2]])
+    return _stack(xp, [c * v[..., 0] + s * v[..., 2], v[..., 1] + 0.0 * c, -s * v[..., 0] + c * v[..., 2]])
+
+
+def const(xp, like, values):
+    """``values`` (nested lists) as an array of ``xp`` with the dtype (and device) of ``like``."""
+    if xp.__name__ == "torch":
+        return xp.as_tensor(values, dtype=like.dtype, device=like.device)
+    return xp.asarray(values, dtype=like.dtype)
 
 
 @functools.cache
@@ -68,35 +75,31 @@ def leg_offsets() -> dict[str, dict[str, tuple[float, float, float]]]:
     return out
 
 
-def leg_points_local(xp, dof_pos, leg: int, thigh_pts=(), calf_pts=()):
-    """Points of leg ``leg`` (canonical index) in the trunk frame: ``(knee, foot, thigh_pts..., calf_pts...)``.
+def leg_points_local(xp, dof_pos, thigh_pts=(), calf_pts=()):
+    """Points of all four legs in the trunk frame, ``(..., 4, P, 3)``, legs in canonical order.
 
-    ``thigh_pts`` / ``calf_pts`` are points fixed in the thigh / calf link frames
-    (tuples of 3 floats); each returned point has shape ``dof_pos.shape[:-1] + (3,)``.
+    Per leg the ``P = 2 + len(thigh_pts) + len(calf_pts)`` points are: the foot
+    centre, the knee (calf joint), then ``thigh_pts`` (fixed in the thigh link
+    frame) and ``calf_pts`` (fixed in the calf link frame), each a 3-tuple.
     """
-    off = leg_offsets()[LEG_NAMES[leg]]
-    q_hip, q_thigh, q_calf = dof_pos[..., 3 * leg], dof_pos[..., 3 * leg + 1], dof_pos[..., 3 * leg + 2]
-    ch, sh = xp.cos(q_hip), xp.sin(q_hip)
-    ct, st = xp.cos(q_thigh), xp.sin(q_thigh)
-    cc, sc = xp.cos(q_thigh + q_calf), xp.sin(q_thigh + q_calf)
-    zero = q_hip * 0.0
-
-    def const(p):
-        return _stack(xp, [zero + p[0], zero + p[1], zero + p[2]])
-
-    # everything below the hip joint, expressed in the (unrotated) hip frame
-    thigh_origin = const(off["thigh"])
-    knee = thigh_origin + _rot_y(xp, ct, st, const(off["knee"]))
-    pts_hip = [knee, knee + _rot_y(xp, cc, sc, const(off["foot"]))]
-    pts_hip += [thigh_origin + _rot_y(xp, ct, st, const(p)) for p in thigh_pts]
-    pts_hip += [knee + _rot_y(xp, cc, sc, const(p)) for p in calf_pts]
-    hip = const(off["hip"])
-    return [hip + _rot_x(xp, ch, sh, p) for p in pts_hip]
+    off = leg_offsets()
+    q = dof_pos.reshape(tuple(dof_pos.shape[:-1]) + (len(LEG_NAMES), 3))
+    ch, sh = xp.cos(q[..., 0:1]), xp.sin(q[..., 0:1])  # (..., 4, 1): broadcast over points
+    ct, st = xp.cos(q[..., 1:2]), xp.sin(q[..., 1:2])
+    cc, sc = xp.cos(q[..., 1:2] + q[..., 2:3]), xp.sin(q[..., 1:2] + q[..., 2:3])
+    in_thigh = const(xp, dof_pos, [[off[leg]["knee"], *thigh_pts] for leg in LEG_NAMES])  # (4, 1+Pt, 3)
+    in_calf = const(xp, dof_pos, [[off[leg]["foot"], *calf_pts] for leg in LEG_NAMES])  # (4, 1+Pc, 3)
+    thigh_origin = const(xp, dof_pos, [[off[leg]["thigh"]] for leg in LEG_NAMES])  # (4, 1, 3), hip frame
+    hip_origin = const(xp, dof_pos, [[off[leg]["hip"]] for leg in LEG_NAMES])  # (4, 1, 3), trunk frame
+    a = thigh_origin + _rot_y(xp, ct, st, in_thigh)  # knee, thigh points (hip frame)
+    b = a[..., 0:1, :] + _rot_y(xp, cc, sc, in_calf)  # foot, calf points (hip frame)
+    pts = xp.concatenate([b[..., 0:1, :], a[..., 0:1, :], a[..., 1:, :], b[..., 1:, :]], axis=-2)
+    return hip_origin + _rot_x(xp, ch, sh, pts)
 
 
 def foot_positions_local(xp, dof_pos):
     """Foot sphere centres in the trunk frame, ``(..., 4, 3)`` in leg order."""
-    return xp.stack([leg_points_local(xp, dof_pos, i)[1] for i in range(len(LEG_NAMES))], axis=-2)
+    return leg_points_local(xp, dof_pos)[..., 0, :]
 
 
 def to_world(xp, base_pos, base_quat, points_local):

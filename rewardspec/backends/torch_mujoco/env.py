@@ -1,0 +1,317 @@
+"""The torch_mujoco backend: batched MuJoCo CPU physics behind the rewardspec backend surface.
+
+Design (fast and exact):
+
+* The physics state of all envs is one contiguous float64 array
+  ``(N, nstate)`` (MuJoCo's ``mjSTATE_FULLPHYSICS`` layout: time, qpos, qvel).
+  ``torch.from_numpy`` wraps it without copying.
+* Each physics step, rewardspec's PD law (:func:`rewardspec.backends._common.pd_torques`)
+  is evaluated for all envs in numpy and ``mujoco.rollout`` advances every env
+  one ``mj_step`` in MuJoCo's C thread pool (the GIL is released), with the
+  torques as ``ctrl`` of the A1's motor actuators.  ``decimation`` such steps
+  make one policy step.
+* Env factors that change the model (friction, payload, CoM offset) live in
+  per-env ``MjModel`` copies (one shared model when the spec randomises none).
+* Derived fields come from :func:`rewardspec.backends._common.canonical_state`,
+  the same code every backend uses.
+
+Threads: ``REWARDSPEC_MUJOCO_THREADS`` (default ``min(cpus, num_envs // 16)``; 0 = caller thread).
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+
+import numpy as np
+import torch
+
+from rewardspec import terrain as terrain_geometry
+from rewardspec.backends import BackendError
+from rewardspec.backends import _common as C
+from rewardspec.robot import a1
+from rewardspec.state import NUM_ENV_FACTORS, NUM_JOINTS
+
+
+def _threads(num_envs: int) -> int:
+    env = os.environ.get("REWARDSPEC_MUJOCO_THREADS")
+    if env is not None:
+        if not env.isdigit():
+            raise BackendError(f"REWARDSPEC_MUJOCO_THREADS must be a non-negative integer, got {env!r}")
+        return int(env)
+    n = min(os.cpu_count() or 1, num_envs // 16)
+    return n if n > 1 else 0
+
+
+def _slice(idx: np.ndarray):
+    """A contiguous ascending index array as a slice (views instead of copies), else the array."""
+    if idx.size and (np.diff(idx) == 1).all():
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
+def _rows_cols(rows: np.ndarray, cols):
+    """Index selecting ``rows`` x ``cols`` (``cols`` a slice or an index array)."""
+    return (rows, cols) if isinstance(cols, slice) else np.ix_(rows, cols)
+
+
+class TorchMujocoBackend:
+    """``num_envs`` independent A1 worlds (each env its own world, origin at the terrain centre)."""
+
+    name = "torch_mujoco"
+
+    def __init__(self, spec, num_envs: int, seed: int = 0, device=None):
+        import mujoco
+        from mujoco import rollout
+
+        try:
+            C.check_control(spec.control)
+            terrain_geometry.check(spec.terrain)
+            C.check_randomization(spec.randomization)
+            a1.default_dof_pos(spec.init)
+            a1.normalized_quat(spec.init.base_quat_wxyz)
+        except ValueError as e:
+            raise BackendError(f"torch_mujoco: {e}") from None
+        self.spec = spec
+        self.num_envs = n = int(num_envs)
+        self.device = torch.device(device if device is not None else "cpu")
+        self.num_nonfinite_resets = 0
+        self._rng = np.random.default_rng(seed)
+        self._control, self._terrain, self._rand = spec.control, spec.terrain, spec.randomization
+
+        m = a1.build_model(spec.control, spec.terrain)
+        self._model = m
+        self._qi, self._vi, self._ai = (_slice(a1.qpos_indices(m)), _slice(a1.qvel_indices(m)),
+                                        _slice(a1.actuator_indices(m)))
+        self._trunk = int(a1.body_ids(m, [a1.TRUNK_BODY])[0])
+        self._feet = a1.geom_ids(m, a1.FOOT_GEOMS)
+        self._base_mass = float(m.body_mass[self._trunk])
+        self._base_ipos = m.body_ipos[self._trunk].copy()
+        per_env = not C.randomization_is_trivial(self._rand)
+        self._models = [copy.copy(m) for _ in range(n)] if per_env else None
+        self._step_models = self._models if per_env else [m] * n  # rollout wants one model per env
+
+        spec_full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self._nstate = mujoco.mj_stateSize(m, spec_full)
+        self._off_q = off_q = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
+        self._state = np.zeros((n, self._nstate))
+        self._out = np.zeros((n, 1, self._nstate))
+        self._time = self._state[:, 0]
+        self._qpos = self._state[:, off_q : off_q + m.nq]  # views into the batch state
+        self._qvel = self._state[:, off_q + m.nq : off_q + m.nq + m.nv]
+        self._ctrl = np.zeros((n, 1, m.nu))
+
+        self._nthread = _threads(n)
+        self._rollout = rollout.Rollout(nthread=self._nthread)
+        self._datas = [mujoco.MjData(m) for _ in range(max(self._nthread, 1))]
+
+        self._q0 = np.broadcast_to(a1.default_dof_pos(spec.init), (n, NUM_JOINTS))
+        self._q0_32 = np.ascontiguousarray(self._q0, dtype=np.float32)
+        self._factors = np.ones((n, NUM_ENV_FACTORS))
+        self._factors32 = np.ones((n, NUM_ENV_FACTORS), dtype=np.float32)
+        self._actions = np.zeros((n, NUM_JOINTS))
+        self._last_actions = np.zeros((n, NUM_JOINTS))
+        self._torques = np.zeros((n, NUM_JOINTS))
+        self._kp_eff = np.zeros((n, NUM_JOINTS))
+        self._kd_eff = np.zeros((n, NUM_JOINTS))
+        self._steps = np.zeros(n, dtype=np.int64)
+        push_s = self._rand.push_interval_s
+        self._push_every = int(round(push_s / spec.control.dt)) if push_s > 0 and self._rand.push_vel > 0 else 0
+        self._spawn_level = C.sample_spawn_levels(self._rng, spec.terrain, n)
+        self.env_origins = torch.zeros((n, 3), device=self.device)
+        self.reset()
+
+    # ------------------------------------------------------------------ properties
+
+    @property
+    def env_factors(self) -> torch.Tensor:
+        """``(N, 19)`` float32 privileged factors, layout :data:`rewardspec.state.ENV_FACTOR_NAMES`."""
+        t = torch.from_numpy(self._factors32)
+        return t if self.device.type == "cpu" else t.to(self.device)
+
+    @property
+    def spawn_level(self) -> np.ndarray:
+        """``(N,)`` int64 spawn rings (numpy, writable in place or by assignment)."""
+        return self._spawn_level
+
+    @spawn_level.setter
+    def spawn_level(self, value) -> None:
+        v = np.asarray(value.cpu() if isinstance(value, torch.Tensor) else value).astype(np.int64).reshape(-1)
+        if v.shape != (self.num_envs,):
+            raise BackendError(f"spawn_level must have shape ({self.num_envs},), got {v.shape}")
+        self._spawn_level[:] = np.clip(v, 0, terrain_geometry.num_levels(self._terrain))
+
+    # ------------------------------------------------------------------ helpers
+
+    def _ids(self, env_ids) -> np.ndarray:
+        if env_ids is None:
+            return np.arange(self.num_envs)
+        if isinstance(env_ids, torch.Tensor):
+            env_ids = env_ids.detach().cpu().numpy()
+        ids = np.asarray(env_ids).reshape(-1)
+        if ids.dtype == bool:
+            ids = np.nonzero(ids)[0]
+        ids = ids.astype(np.int64)
+        if ids.size and (ids.min() < 0 or ids.max() >= self.num_envs):
+            raise BackendError(f"env_ids must be in [0, {self.num_envs}), got {ids.min()}..{ids.max()}")
+        return ids
+
+    def _array(self, x, name: str, shape: tuple[int, ...], k: int) -> np.ndarray:
+        if isinstance(x, torch.Tensor):
+            x = x.detach().cpu().numpy()
+        a = np.asarray(x, dtype=np.float64)
+        if a.shape == shape:
+            a = np.broadcast_to(a, (k, *shape))
+        if a.shape != (k, *shape):
+            want = ", ".join(map(str, (k, *shape)))
+            raise BackendError(f"{self.name}: {name} must have shape ({want}), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise BackendError(f"{self.name}: {name} contains non-finite values")
+        return a
+
+    def _apply_factors(self, ids: np.ndarray) -> None:
+        if self._models is None:
+            return
+        f = self._factors
+        for i in ids:
+            mi = self._models[i]
+            mi.geom_friction[self._feet, 0] = f[i, C.FRICTION]  # ground friction (feet have priority)
+            mi.body_mass[self._trunk] = self._base_mass + f[i, C.PAYLOAD]  # payload on the trunk
+            mi.body_ipos[self._trunk] = self._base_ipos + f[i, C.COM]  # trunk CoM offset, body frame
+
+    def _write_root(self, ids, pos, quat, lin_vel_world, ang_vel_world) -> None:
+        quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+        self._qpos[ids, 0:3] = pos
+        self._qpos[ids, 3:7] = quat
+        self._qvel[ids, 0:3] = lin_vel_world  # MuJoCo free joint: linear velocity in the world frame
+        self._qvel[ids, 3:6] = C.quat_rotate_inverse(np, quat, ang_vel_world)  # angular velocity in the body frame
+
+    # ------------------------------------------------------------------ API
+
+    def reset(self, env_ids=None) -> None:
+        """Re-spawn ``env_ids`` (all if None): new env factors, spec init state + noise on ring ``spawn_level``."""
+        ids = self._ids(env_ids)
+        if ids.size == 0:
+            return
+        k = ids.size
+        self._factors[ids] = C.sample_env_factors(self._rng, self._rand, self._terrain, k)
+        self._factors32[ids] = self._factors[ids]
+        self._kp_eff[ids], self._kd_eff[ids] = C.pd_gains(self._control, self._factors[ids])
+        self._apply_factors(ids)
+        s = C.sample_init_state(self._rng, self.spec.init, self._terrain, self._spawn_level[ids])
+        self._state[ids] = 0.0
+        self._write_root(ids, s.pos, s.quat, s.lin_vel, s.ang_vel)
+        self._qpos[_rows_cols(ids, self._qi)] = s.dof_pos
+        self._qvel[_rows_cols(ids, self._vi)] = s.dof_vel
+        for buf in (self._actions, self._last_actions, self._torques):
+            buf[ids] = 0.0
+        self._steps[ids] = 0
+
+    def set_root_state(self, pos, quat_wxyz, lin_vel_world, ang_vel_world, env_ids=None) -> None:
+        """Overwrite trunk pose and velocities (world frame, ``pos`` relative to the env origin)."""
+        ids = self._ids(env_ids)
+        k = ids.size
+        self._write_root(
+            ids,
+            self._array(pos, "pos", (3,), k),
+            self._array(quat_wxyz, "quat_wxyz", (4,), k),
+            self._array(lin_vel_world, "lin_vel_world", (3,), k),
+            self._array(ang_vel_world, "ang_vel_world", (3,), k),
+        )
+
+    def set_dof_state(self, pos, vel, env_ids=None) -> None:
+        """Overwrite joint positions and velocities (canonical joint order)."""
+        ids = self._ids(env_ids)
+        k = ids.size
+        self._qpos[_rows_cols(ids, self._qi)] = self._array(pos, "dof pos", (NUM_JOINTS,), k)
+        self._qvel[_rows_cols(ids, self._vi)] = self._array(vel, "dof vel", (NUM_JOINTS,), k)
+
+    def step(self, actions) -> None:
+        """One policy step: ``decimation`` physics steps, PD torques recomputed before each."""
+        if isinstance(actions, torch.Tensor):
+            actions = actions.detach().cpu().numpy()
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, NUM_JOINTS):
+            raise BackendError(f"{self.name}: actions must have shape ({self.num_envs}, {NUM_JOINTS}), got {a.shape}")
+        self._last_actions[:] = self._actions
+        self._actions[:] = np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)  # a NaN action never reaches physics
+        self._push()
+        target = C.pd_targets(np, self._actions, self._q0, self._control)
+        tau, kp, kd, lim = self._torques, self._kp_eff, self._kd_eff, self._control.torque_limit
+        for _ in range(int(self._control.decimation)):
+            q, qd = self._qpos[:, self._qi], self._qvel[:, self._vi]  # views when the indices are contiguous
+            # tau = clip(kp_eff * (target - q) - kd_eff * qd), in place (== _common.pd_torques)
+            np.subtract(target, q, out=tau)
+            np.multiply(kp, tau, out=tau)
+            tau -= kd * qd
+            np.clip(tau, -lim, lim, out=tau)
+            self._ctrl[:, 0, self._ai] = tau
+            self._rollout.rollout(
+                self._step_models, self._datas, self._state, self._ctrl, nstep=1, state=self._out, skip_checks=True
+            )
+            self._state[:] = self._out[:, 0]
+        self._steps += 1
+        bad = C.nonfinite_envs(self._qpos, self._qvel)
+        if bad.any():
+            ids = np.nonzero(bad)[0]
+            self.num_nonfinite_resets += int(ids.size)
+            self.reset(ids)
+
+    def _push(self) -> None:
+        """legged_gym random pushes: every ``push_interval_s`` set the trunk's world xy velocity to U(+-push_vel)."""
+        if not self._push_every:
+            return
+        ids = np.nonzero((self._steps > 0) & (self._steps % self._push_every == 0))[0]
+        if ids.size:
+            self._qvel[ids, 0:2] = self._rng.uniform(-1, 1, (ids.size, 2)) * self._rand.push_vel
+
+    def state(self) -> dict[str, torch.Tensor]:
+        """Every schema field as a float32 torch tensor ``(N, ...)`` on ``device``.
+
+        Computed in numpy float32 (far cheaper than torch for these small arrays)
+        and handed to torch without a copy.
+        """
+        nq, nv, o = self._model.nq, self._model.nv, self._off_q
+        s = self._state.astype(np.float32)
+        qpos, qvel = s[:, o : o + nq], s[:, o + nq : o + nq + nv]
+        quat = qpos[:, 3:7]
+        out = C.canonical_state(
+            np,
+            self._terrain,
+            base_pos=qpos[:, 0:3],
+            base_quat=quat,
+            base_lin_vel=C.quat_rotate_inverse(np, quat, qvel[:, 0:3]),
+            base_ang_vel=qvel[:, 3:6],
+            dof_pos=qpos[:, self._qi],
+            dof_vel=qvel[:, self._vi],
+            default_dof_pos=self._q0_32,
+            torques=self._torques.astype(np.float32),
+            actions=self._actions.astype(np.float32),
+            last_actions=self._last_actions.astype(np.float32),
+        )
+        return {k: torch.from_numpy(np.ascontiguousarray(v)).to(self.device) for k, v in out.items()}
+
+    def qpos(self) -> np.ndarray:
+        """``(N, 19)`` float64 copy of MuJoCo ``qpos`` (free joint pos, quat wxyz, joints in model order)."""
+        return self._qpos.copy()
+
+    @property
+    def model(self):
+        """The shared ``mujoco.MjModel`` (per-env copies differ only in friction, trunk mass and CoM)."""
+        return self._model
+
+    def env_model(self, i: int):
+        """The ``mujoco.MjModel`` env ``i`` is stepped with (its env factors applied)."""
+        return self._model if self._models is None else self._models[i]
+
+    def close(self) -> None:
+        """Stop the rollout thread pool."""
+        if getattr(self, "_rollout", None) is not None:
+            self._rollout.close()
+            self._rollout = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - never raise from a finaliser
+            pass
