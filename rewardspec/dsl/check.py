@@ -105,6 +105,11 @@ class _Checker:
             self.fail(col, f"syntax error: {exc.msg}")
         except (ValueError, RecursionError, MemoryError) as exc:  # null bytes, absurd nesting
             self.fail(None, f"cannot parse expression: {exc}")
+        for node in ast.walk(tree):  # injection vectors first, wherever they hide in the tree
+            name = node.id if isinstance(node, ast.Name) else node.attr if isinstance(node, ast.Attribute) else None
+            if name is not None:
+                col = node.col_offset if isinstance(node, ast.Name) else node.end_col_offset - len(name)
+                self._no_dunder(name, col)
         return self.visit(tree.body)
 
     # -- nodes ---------------------------------------------------------------------------------------------
@@ -217,6 +222,8 @@ class _Checker:
 
     def v_Call(self, n: ast.Call) -> Node:
         if not isinstance(n.func, ast.Name):
+            if not isinstance(n.func, ast.Attribute):
+                self.visit(n.func)  # a lambda or comprehension gets its own message
             if isinstance(n.func, ast.Attribute):
                 self._no_dunder(n.func.attr, n.func.end_col_offset - len(n.func.attr))
             self.fail(n.col_offset, "only the built-in functions can be called (e.g. square(x)); "
@@ -288,17 +295,16 @@ class _Checker:
             try:
                 names = tuple(schema.JOINT_NAMES[i] for i in schema.joint_indices(sel))
             except KeyError:
-                self.fail(col, f"unknown joint selector '{sel}'{did_you_mean(sel, SELECTORS)} "
-                          "(joint names, FR FL RR RL, front hind left right, hips thighs calves)")
+                self.fail(col, f"unknown joint selector '{sel}'" + (did_you_mean(sel, SELECTORS) or
+                          " (use a joint name, FR FL RR RL, front hind left right, hips thighs calves)"))
         elif t.kind == "leg" and t.labels is not None and all(lb in schema.LEG_NAMES for lb in t.labels):
             if sel in schema.JOINT_NAMES or sel in schema.JOINT_GROUPS:
                 self.fail(col, f"'{sel}' selects joints; per-leg values take FR FL RR RL or front hind left right")
             try:
                 names = tuple(schema.LEG_NAMES[i] for i in schema.leg_indices(sel))
             except KeyError:
-                self.fail(col, f"unknown leg selector '{sel}'"
-                          f"{did_you_mean(sel, (*schema.LEG_NAMES, *schema.LEG_GROUPS))} "
-                          "(FR FL RR RL, front hind left right)")
+                hint = did_you_mean(sel, (*schema.LEG_NAMES, *schema.LEG_GROUPS))
+                self.fail(col, f"unknown leg selector '{sel}'" + (hint or " (use FR FL RR RL, front hind left right)"))
         elif t.kind in ("xyz", "wxyz"):
             self.fail(col, f"xyz vectors take swizzles (.x, .yz), not [{sel}]")
         elif not t.shape:

@@ -33,6 +33,7 @@ from rewardspec.spec import Control, Randomization, Spec, Term, Terrain
 SECTIONS = ("name", "description", "extends", "robot", "control", "init", "commands", "rewards", "terminations",
             "terrain", "randomization", "params", "episode_s", "reward_clip_min")
 MAX_EXTENDS_DEPTH = 16
+REPLACED_WHOLE = ("base_quat",)  # mappings a child replaces instead of merging (one convention key)
 
 
 def load(path) -> Spec:
@@ -77,7 +78,8 @@ def _tree_from_text(text: str, path: str, chain: tuple[str, ...]) -> PMap:
     parent = os.path.normpath(os.path.join(os.path.dirname(path), parent_rel))
     key = os.path.abspath(parent)
     if key in chain or key == os.path.abspath(path):
-        raise SpecError(tree.at("extends"), "extends", f"circular extends: {parent} extends itself")
+        loop = [os.path.basename(p) for p in (*chain, os.path.abspath(path), key)]
+        raise SpecError(tree.at("extends"), "extends", f"circular extends: {' -> '.join(loop)}")
     if len(chain) >= MAX_EXTENDS_DEPTH:
         raise SpecError(tree.at("extends"), "extends", f"more than {MAX_EXTENDS_DEPTH} levels of extends")
     base = _load_tree(parent, (*chain, os.path.abspath(path)), tree.at("extends"), "extends")
@@ -95,7 +97,7 @@ def _merge(base: PMap, over: PMap) -> PMap:
             if src is over and src[k] is None and k in base:
                 out.pop(k, None)
                 continue
-            if src is over and isinstance(src[k], PMap) and isinstance(out.get(k), PMap):
+            if src is over and isinstance(src[k], PMap) and isinstance(out.get(k), PMap) and k not in REPLACED_WHOLE:
                 out[k] = _merge(out[k], src[k])
             else:
                 out[k] = src[k]
@@ -140,7 +142,7 @@ def build_spec(tree: PMap, path: str) -> Spec:
     terms = _terms(_section(tree, "terminations"), "terminations", params, tuple(commands), control.dt)
     for name in terms:
         if name in rewards:
-            raise SpecError(tree["terminations"].key_where[name], name,
+            raise SpecError(tree["rewards"].key_where[name], name,
                             f"'{name}' names both a reward and a termination; give them different names")
     if not rewards:
         raise SpecError(tree.at("rewards") if "rewards" in tree else tree.where, "rewards",

@@ -34,8 +34,8 @@ def check_keys(m: PMap, allowed, context: str):
     """Reject keys of ``m`` not in ``allowed`` (with a did-you-mean)."""
     for key in m:
         if key not in allowed:
-            raise SpecError(m.key_where[key], context,
-                            f"unknown key '{key}'{did_you_mean(key, allowed)} (allowed: {', '.join(allowed)})")
+            hint = did_you_mean(key, allowed) or f" (allowed: {', '.join(allowed)})"
+            raise SpecError(m.key_where[key], context, f"unknown key '{key}'{hint}")
 
 
 def number(m: PMap, key: str, context: str, *, positive=False, nonneg=False, integer=False) -> float:

@@ -1,0 +1,2 @@
+# Half of an extends cycle (see cycle.yaml).
+extends: cycle.yaml
