@@ -198,7 +198,7 @@ class RMAEnv:
 
     def _update_curriculum(self, ids: torch.Tensor, terminated: torch.Tensor) -> None:
         """legged_gym terrain curriculum on the spawn ring of the envs ``ids`` that just ended."""
-        spawn = self._to_torch(self.backend.spawn_level).to(self.device).long()
+        spawn = self._spawn_levels()
         climbed = self.episode_max_level[ids].long() - spawn[ids]  # levels gained above the spawn ring
         up = climbed >= self.cfg.promote_levels
         down = terminated[ids] & (climbed < 1)  # fell without climbing a level
@@ -208,6 +208,15 @@ class RMAEnv:
         new = torch.where(new > top, rand, new.clamp_min(0))  # solved the top: a random ring (legged_gym)
         spawn[ids] = new
         self._write_spawn(spawn)
+
+    def _spawn_levels(self) -> torch.Tensor:
+        """The backend's spawn rings as a long tensor on the env device (torch, numpy or JAX storage)."""
+        import numpy as np
+
+        current = self.backend.spawn_level
+        if isinstance(current, np.ndarray):
+            current = torch.as_tensor(current.copy())
+        return self._to_torch(current).to(self.device).long().clone()
 
     def _write_spawn(self, spawn: torch.Tensor) -> None:
         current = self.backend.spawn_level
