@@ -10,7 +10,7 @@ rings) and ``h = pit_size / 2``: the pit floor ``r < h`` is level 0 at z = 0;
 level ``k`` (1..num_levels) is the ring ``h + (k-1) w <= r < h + k w`` (``w`` =
 step_width) at z = ``k * step_height``.  Beyond the last ring the top level
 continues as a platform :data:`PLATFORM_WIDTH` wide, so climbing out is level
-``num_levels``.  Ring boundaries belong to the higher level.
+``num_levels``.  Ring boundaries belong to the higher level (up to float rounding).
 """
 
 from __future__ import annotations
