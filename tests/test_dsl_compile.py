@@ -112,3 +112,4 @@ def test_report_tables(compiled):
     assert stairs.terrain.type == "pit_stairs" and stairs.terrain.num_levels == 10
     assert stairs.terrain.step_height == 0.15 and plain.terrain.type == "plane"
     assert plain.control.dt == pytest.approx(0.02) and plain.episode_s == 20.0
+    assert (plain.name, stairs.name, plain.robot) == ("plain", "stairs", "a1")

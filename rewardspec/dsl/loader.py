@@ -140,10 +140,10 @@ def build_spec(tree: PMap, path: str) -> Spec:
         clip = number(tree, "reward_clip_min", "spec")
     rewards = _terms(_section(tree, "rewards"), "rewards", params, tuple(commands), control.dt)
     terms = _terms(_section(tree, "terminations"), "terminations", params, tuple(commands), control.dt)
-    for name in terms:
-        if name in rewards:
-            raise SpecError(tree["rewards"].key_where[name], name,
-                            f"'{name}' names both a reward and a termination; give them different names")
+    for tname in terms:
+        if tname in rewards:
+            raise SpecError(tree["rewards"].key_where[tname], tname,
+                            f"'{tname}' names both a reward and a termination; give them different names")
     if not rewards:
         raise SpecError(tree.at("rewards") if "rewards" in tree else tree.where, "rewards",
                         "a spec needs at least one reward term")
