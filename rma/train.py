@@ -36,6 +36,9 @@ def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> Train
             setattr(cfg, key, flags[key])
     if flags.get("run_dir") and not resume:
         cfg.run_dir = flags["run_dir"]
+        if os.path.isfile(os.path.join(cfg.run_dir, "config.json")):
+            raise RMAError(f"--run-dir {cfg.run_dir}: already holds a run; continue it with --resume "
+                           f"{cfg.run_dir} or choose another directory")
     apply_overrides(cfg, overrides)
     if cfg.phase not in ("teacher", "student"):
         raise RMAError(f"--phase {cfg.phase!r}: choose teacher or student")
