@@ -43,8 +43,18 @@ STATE_TOL = {"mjx": 1e-5, "pybullet": 1e-4, "torch_mujoco": 1e-5}
 REWARD_TOL = {"mjx": 1e-4, "pybullet": 1e-3, "torch_mujoco": 1e-5}
 """Check 2: max relative error ``|a - b| / max(1, |b|)`` of every scaled term."""
 
-ROLLOUT_TOL = {"base_pos": 2e-2, "base_quat": 2e-2, "dof_pos": 5e-2, "projected_gravity": 2e-2}
-"""Check 3, MJX vs MuJoCo CPU: max abs error over the 1 s rollout (float32 MJX vs float64 MuJoCo)."""
+ROLLOUT_TOL = {
+    "base_pos": 1e-3,
+    "base_quat": 1e-3,
+    "projected_gravity": 1e-3,
+    "dof_pos": 1e-3,
+    "foot_height": 1e-3,
+    "base_lin_vel": 1e-2,
+    "base_ang_vel": 1e-1,
+    "dof_vel": 1e-1,
+}
+"""Check 3, MJX vs MuJoCo CPU: max abs error over the 1 s rollout (float32 MJX vs float64 MuJoCo; measured
+on the CPU, plain.yaml: ~2e-6 on poses, 3e-5 on joints, 2e-3 rad/s on joint speeds)."""
 
 ROLLOUT_ASSERTED = {"mjx"}  # backends whose rollout is asserted against the reference (PyBullet: reported)
 

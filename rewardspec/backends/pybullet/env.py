@@ -133,6 +133,7 @@ class PyBulletBackend:
         """Apply ``actions`` (N, 12) as PD targets around the default pose for ``decimation`` physics steps."""
         ctrl = self.spec.control
         a = self._np(actions, (self.num_envs, schema.NUM_JOINTS), "actions")
+        a = np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)  # a non-finite action never reaches physics
         p = self.worlds[0].p
         torque_mode = p.TORQUE_CONTROL
         q, qd = self._q, self._qd
@@ -204,10 +205,8 @@ class PyBulletBackend:
                 actions=self._actions,
                 last_actions=self._last_actions,
             )
-            torch = self._torch
-            self._cache = {
-                k: torch.as_tensor(np.ascontiguousarray(v), dtype=torch.float32).to(self.device)
-                for k, v in fields.items()
+            self._cache = {  # fresh float32 copies: callers may write to them
+                k: self._torch.from_numpy(np.array(v, dtype=np.float32)).to(self.device) for k, v in fields.items()
             }
         return dict(self._cache)
 
