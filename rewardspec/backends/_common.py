@@ -23,7 +23,7 @@ import numpy as np
 
 from rewardspec import terrain as terrain_geometry
 from rewardspec.robot import a1
-from rewardspec.robot.kinematics import const, leg_points_local, quat_rotate, quat_rotate_inverse, to_world
+from rewardspec.robot.kinematics import const, leg_points_local, quat_rotate, quat_rotate_inverse, quat_to_mat, to_world
 from rewardspec.state import ENV_FACTOR_NAMES, JOINT_NAMES, NUM_ENV_FACTORS
 
 FRICTION = ENV_FACTOR_NAMES.index("friction")
@@ -56,6 +56,7 @@ __all__ = [
     "quat_mul",
     "quat_rotate",
     "quat_rotate_inverse",
+    "quat_to_mat",
     "randomization_is_trivial",
     "sample_env_factors",
     "sample_init_state",
@@ -282,7 +283,8 @@ def canonical_state(
     p = legs.shape[-2]
     corners = xp.abs(base_pos[:, None, :1]) * 0.0 + const(xp, base_pos, _trunk_corners())  # (N, 8, 3)
     pts = xp.concatenate([legs.reshape((n, 4 * p, 3)), corners], axis=-2)
-    heights = _height_above(xp, to_world(xp, base_pos, base_quat, pts), terrain)  # (N, 4P + 8)
+    rot = quat_to_mat(xp, base_quat)  # body -> world
+    heights = _height_above(xp, to_world(xp, base_pos, base_quat, pts, rot), terrain)  # (N, 4P + 8)
 
     # clearance of each probe: height above terrain minus its radius (foot, knee, thigh, calf probes)
     radii = [a1.FOOT_RADIUS, a1.KNEE_RADIUS] + [r for _, r in a1.THIGH_PROBES] + [r for _, r in a1.CALF_PROBES]
@@ -300,13 +302,12 @@ def canonical_state(
     )
     foot_height = heights[:, 0 : 4 * p : p]
 
-    gravity = xp.stack([zero, zero, zero - 1.0], axis=-1)
     return {
         "base_pos": base_pos,
         "base_quat": base_quat,
         "base_lin_vel": base_lin_vel,
         "base_ang_vel": base_ang_vel,
-        "projected_gravity": quat_rotate_inverse(xp, base_quat, gravity),
+        "projected_gravity": -rot[:, 2, :],  # R^T (0, 0, -1): minus the world-z row of R
         "base_height": _height_above(xp, base_pos, terrain),
         "dof_pos": dof_pos,
         "dof_vel": dof_vel,

@@ -35,6 +35,17 @@ def quat_rotate_inverse(xp, quat, v):
     return quat_rotate(xp, conj, v)
 
 
+def quat_to_mat(xp, quat):
+    """Rotation matrices ``(..., 3, 3)`` (body -> world) of unit quaternions ``quat`` (wxyz)."""
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    rows = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+    return xp.stack([_stack(xp, r) for r in rows], axis=-2)
+
+
 def cross(xp, a, b):
     """Cross product over the last axis (written out so it works for every ``xp``)."""
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
@@ -102,6 +113,10 @@ def foot_positions_local(xp, dof_pos):
     return leg_points_local(xp, dof_pos)[..., 0, :]
 
 
-def to_world(xp, base_pos, base_quat, points_local):
-    """Trunk-frame points ``(..., K, 3)`` to world (env-origin) coordinates."""
-    return base_pos[..., None, :] + quat_rotate(xp, base_quat[..., None, :], points_local)
+def to_world(xp, base_pos, base_quat, points_local, rot=None):
+    """Trunk-frame points ``(..., K, 3)`` to world (env-origin) coordinates.
+
+    ``rot`` optionally passes ``quat_to_mat(xp, base_quat)`` when the caller has it already.
+    """
+    rot = quat_to_mat(xp, base_quat) if rot is None else rot
+    return base_pos[..., None, :] + xp.matmul(points_local, xp.swapaxes(rot, -1, -2))

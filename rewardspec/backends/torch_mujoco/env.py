@@ -234,7 +234,9 @@ class TorchMujocoBackend:
         if a.shape != (self.num_envs, NUM_JOINTS):
             raise BackendError(f"{self.name}: actions must have shape ({self.num_envs}, {NUM_JOINTS}), got {a.shape}")
         self._last_actions[:] = self._actions
-        self._actions[:] = np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)  # a NaN action never reaches physics
+        self._actions[:] = a
+        if not np.isfinite(a).all():  # a NaN action never reaches the physics
+            np.nan_to_num(self._actions, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
         self._push()
         target = C.pd_targets(np, self._actions, self._q0, self._control)
         tau, kp, kd, lim = self._torques, self._kp_eff, self._kd_eff, self._control.torque_limit
