@@ -39,12 +39,26 @@ def resolve_device(device):
     return devices[i]
 
 
+SAMPLERS = ("auto", "numpy", "jax")
+"""Reset samplers; ``auto`` is ``numpy`` on the CPU (cross-backend equal draws) and ``jax`` on accelerators."""
+
+
 class MjxBackend:
     """Batched A1 on MJX: ``num_envs`` independent worlds stepped by one jitted function."""
 
     name = "mjx"
 
-    def __init__(self, spec, num_envs: int, seed: int = 0, device=None, *, solver_iterations=None, ls_iterations=None):
+    def __init__(
+        self,
+        spec,
+        num_envs: int,
+        seed: int = 0,
+        device=None,
+        *,
+        sampler: str = "auto",
+        solver_iterations: int | None = None,
+        ls_iterations: int | None = None,
+    ):
         import jax
 
         try:
@@ -55,6 +69,9 @@ class MjxBackend:
             raise BackendError(f"mjx: {e}") from None
         self.spec, self.num_envs = spec, int(num_envs)
         self.device = resolve_device(device)
+        if sampler not in SAMPLERS:
+            raise BackendError(f"mjx: sampler must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
+        self.sampler = ("numpy" if self.device.platform == "cpu" else "jax") if sampler == "auto" else sampler
         mj_model = mjx_model.build_mj_model(spec, solver_iterations=solver_iterations, ls_iterations=ls_iterations)
         self.layout = mjx_model.layout(mj_model)
         with jax.default_device(self.device):
@@ -67,6 +84,7 @@ class MjxBackend:
         """Pure ``(MjxEnvState, actions (N, 12)) -> MjxEnvState``, jitted (auto-resets non-finite envs)."""
         self._jit_init = jax.jit(self.core.init)
         self._jit_apply_reset = jax.jit(self.core.apply_reset, donate_argnums=donate)
+        self._jit_reset = jax.jit(self.core.reset, donate_argnums=donate)
         self._jit_set_q = jax.jit(self.core.set_q, donate_argnums=donate)
         self._jit_observe = jax.jit(self.core.observe)
         # the same draw order as the other backends, so equal seeds give equal factors and spawn states
@@ -120,10 +138,17 @@ class MjxBackend:
     def reset(self, env_ids=None) -> None:
         """Re-spawn ``env_ids`` (all if None) on ring ``spawn_level``: new env factors, init state + noise.
 
-        Draws come from ``_common``'s numpy sampler (seeded like the other backends).
+        ``sampler="numpy"``: ``_common``'s numpy draws, seeded like the other
+        backends (equal seeds, equal draws), sent to the device.  ``"jax"``: the
+        same distributions drawn inside one jitted call from each env's key (no
+        host round trip; what a GPU trainer wants).
         """
         ids = self._ids(env_ids)
         if ids.size == 0:
+            return
+        if self.sampler == "jax":
+            self._state = self._jit_reset(self._state, self._mask(ids))
+            self._obs = None
             return
         spec = self.spec
         factors = np.array(self._state.env_factors)

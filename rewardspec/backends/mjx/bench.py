@@ -1,0 +1,130 @@
+"""MJX knobs, timed: raw ``mjx.step`` vs the backend's step, fused step+state+reward, and the reset paths.
+
+    python -m rewardspec.backends.mjx.bench --batch 1024,4096,8192 --device cuda
+    python -m rewardspec.backends.mjx.bench --batch 16 --steps 20          # a CPU smoke run
+
+One *env step* is one policy step of one env (``decimation`` physics steps).
+Loops, all on the same model, batch and start state:
+
+* ``raw``: ``jit(vmap(decimation x mjx.step))`` with fixed controls (the engine alone);
+* ``step``: ``backend.jit_step`` (PD law every physics step, per-env randomised model, fault check);
+* ``fused``: one jit of step -> observe -> the spec's compiled JAX reward (what a JAX-side trainer runs);
+* ``stateful``: ``backend.step`` + ``backend.state()`` + jitted reward (what the torch trainer calls);
+* ``reset_numpy`` / ``reset_jax``: ``backend.reset`` of 2 % of the envs with each sampler.
+
+Prints one JSON line per (terrain, iterations, batch) and a table (best of ``--repeats``).
+The repo-wide comparison of all backends is ``bench/backends.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+
+
+def _timed(fn, sync, steps: int, repeats: int) -> float:
+    """Best seconds per call of ``fn`` over ``repeats`` runs of ``steps`` calls."""
+    fn()
+    sync()
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            fn()
+        sync()
+        best = min(best, (time.perf_counter() - t0) / steps)
+    return best
+
+
+def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=None) -> dict:
+    """Env steps/s of each loop at ``batch`` envs, and the reset latencies (ms)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+    from mujoco import mjx
+
+    import rewardspec
+    from rewardspec.backends.mjx import make
+
+    t0 = time.perf_counter()
+    b = make(spec, batch, seed=0, device=device, solver_iterations=iterations, ls_iterations=None)
+    compiled = rewardspec.compile(spec, target="jax")
+    cmd = {k: jnp.full((batch,), 0.5 * sum(c.range), jnp.float32) for k, c in spec.commands.items()}
+    actions = jax.device_put(jnp.zeros((batch, 12), jnp.float32), b.device)
+    mx, dec = b.core.mx, int(spec.control.decimation)
+    raw = jax.jit(jax.vmap(lambda d: jax.lax.fori_loop(0, dec, lambda _, x: mjx.step(mx, x), d)))
+    _, step_fn, observe_fn = b.functional()
+
+    def fused_fn(state, a):
+        state = step_fn(state, a)
+        return state, compiled.reward(observe_fn(state), cmd)[0]
+
+    fused = jax.jit(fused_fn)
+    reward = jax.jit(compiled.reward)
+    hold = {"d": b.env_state.data, "s": b.env_state, "r": None}
+
+    def run_raw():
+        hold["d"] = raw(hold["d"])
+
+    def run_step():
+        b.env_state = b.jit_step(b.env_state, actions)
+
+    def run_fused():
+        hold["s"], hold["r"] = fused(hold["s"], actions)
+
+    def run_stateful():
+        b.step(actions)
+        hold["r"] = reward(b.state(), cmd)
+
+    def sync():
+        jax.block_until_ready((hold, b.env_state))
+
+    ids = np.arange(0, batch, 50)
+    out = {"batch": batch, "terrain": spec.terrain.type, "solver_iterations": iterations or "default"}
+    for name, fn in (("raw", run_raw), ("step", run_step), ("fused", run_fused), ("stateful", run_stateful)):
+        out[f"{name}_steps_per_s"] = round(batch / _timed(fn, sync, steps, repeats), 1)
+    for sampler in ("numpy", "jax"):
+        b.sampler = sampler
+        out[f"reset_{sampler}_ms"] = round(1e3 * _timed(lambda: b.reset(ids), sync, 10, repeats), 2)
+    out["fused_over_raw"] = round(out["fused_steps_per_s"] / out["raw_steps_per_s"], 3)
+    out["setup_s"] = round(time.perf_counter() - t0, 1)
+    out["device"] = f"{b.device.platform}:{getattr(b.device, 'device_kind', '')}"
+    out["nonfinite_resets"] = b.num_nonfinite_resets
+    return out
+
+
+def main(argv=None) -> int:
+    """Run every (terrain, iterations, batch) measurement; JSON lines, then a table."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--spec", default="specs/plain.yaml")
+    p.add_argument("--batch", default="1024,4096,8192", help="comma-separated env counts")
+    p.add_argument("--terrain", default="plane", help="comma-separated: plane, pit_stairs")
+    p.add_argument("--iterations", default="default", help="comma-separated solver iterations ('default' = 100)")
+    p.add_argument("--steps", type=int, default=50)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--device", default=None)
+    args = p.parse_args(argv)
+
+    import rewardspec
+
+    base = rewardspec.load(args.spec)
+    rows = []
+    for terrain in args.terrain.split(","):
+        spec = dataclasses.replace(base, terrain=dataclasses.replace(base.terrain, type=terrain))
+        for it in args.iterations.split(","):
+            for batch in (int(x) for x in args.batch.split(",")):
+                row = measure(spec, batch, args.steps, args.repeats, args.device, None if it == "default" else int(it))
+                print(json.dumps({"bench": "mjx", **row}), flush=True)
+                rows.append(row)
+    cols = ("terrain", "solver_iterations", "batch", "raw_steps_per_s", "step_steps_per_s", "fused_steps_per_s",
+            "stateful_steps_per_s", "fused_over_raw", "reset_numpy_ms", "reset_jax_ms")
+    print(" | ".join(cols))
+    for r in rows:
+        print(" | ".join(str(r[c]) for c in cols))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
