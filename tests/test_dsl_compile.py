@@ -61,6 +61,11 @@ def test_jax_and_torch_agree_on_every_term(compiled, name):
         tj, termsj = cj.reward(sj, cj_cmd)
         tt, termst = ct.reward(stt, ct_cmd)
         assert set(termsj) == set(termst) == {n for n, t in spec.rewards.items() if t.scale != 0}
+        for term, value in termst.items():  # the inlined reward() == scale * the per-term functions
+            unscaled = ct.term_functions[term](stt, ct_cmd).numpy()
+            np.testing.assert_allclose(value.numpy(), spec.rewards[term].scale * unscaled, rtol=1e-6, atol=1e-7)
+            np.testing.assert_allclose(np.asarray(termsj[term]), value.numpy(), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(tt.numpy(), sum(v.numpy() for v in termst.values()), rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(np.asarray(tj), tt.numpy(), rtol=1e-5, atol=1e-5)
         dj, _ = cj.terminations(sj, cj_cmd)
         dt_, _ = ct.terminations(stt, ct_cmd)

@@ -44,10 +44,11 @@ _REDUCE = {
 class ExprGen:
     """Turns one typed expression into target code; ``needs`` collects imports/helpers it uses."""
 
-    def __init__(self, target: str):
+    def __init__(self, target: str, inline: bool = False):
         if target not in TARGETS:
             raise ValueError(f"unknown target {target!r}; choose one of {', '.join(TARGETS)}")
         self.target = target
+        self.inline = inline  # write params and dt as their values (several terms share one function)
         self.needs: set[str] = set()  # "math" and/or helper functions (HELPERS) the code calls
 
     def code(self, node: Node) -> str:
@@ -60,6 +61,9 @@ class ExprGen:
             text = repr(n.value) if isinstance(n.value, bool) else repr(float(n.value))
             return text, PRECEDENCE["neg"] if text.startswith("-") else _ATOM
         if isinstance(n, (ParamRef, Dt)):
+            if self.inline:
+                text = repr(float(n.value))
+                return text, PRECEDENCE["neg"] if text.startswith("-") else _ATOM
             return ("dt" if isinstance(n, Dt) else n.name), _ATOM
         if isinstance(n, FieldRef):
             return f'state["{n.name}"]', _ATOM
@@ -112,7 +116,8 @@ class ExprGen:
             return f"{self._wrap(a, p + 1)} ** {self._wrap(b, PRECEDENCE['neg'])}", p
         if n.op in COMPARE:
             return f"{self._wrap(a, p + 1)} {n.op} {self._wrap(b, p + 1)}", p
-        return f"{self._wrap(a, p)} {n.op} {self._wrap(b, p + 1)}", p
+        right = self._wrap(b, p + 1)
+        return f"{self._wrap(a, p)} {n.op} {f'({right})' if right.startswith('-') else right}", p
 
     def _logic(self, n: Bin) -> str:
         if n.t.const:
@@ -227,22 +232,29 @@ HELPERS = {
 }
 
 
-def term_function(fname: str, term_name: str, node: Node, target: str, boolean: bool) -> tuple[str, set[str]]:
-    """Source of ``def fname(state, commands)`` for one term, and what it needs (``math``, helpers).
+def term_value(node: Node, target: str, boolean: bool, inline: bool = False) -> tuple[str, int, set[str]]:
+    """Code of one term's per-env ``(N,)`` value, its precedence, and what it needs (``math``, helpers).
 
-    Reward terms (``boolean`` False) return float; termination terms return bool.
+    Reward terms (``boolean`` False) give float, termination terms bool;
+    constant terms are spread to ``(N,)`` with ``full_like`` of a state field.
     """
-    gen = ExprGen(target)
+    gen = ExprGen(target, inline)
     if node.t.const:
         dtype = ", dtype=bool" if boolean else ""
         value = gen.code(node) if boolean or node.t.dtype == "float" else f"float({gen.code(node)})"
-        body = f'xp.full_like(state["{REF_FIELD}"], {value}{dtype})'
+        code, prec = f'xp.full_like(state["{REF_FIELD}"], {value}{dtype})', _ATOM
     elif boolean or node.t.dtype == "float":
-        body = gen.code(node)
+        code, prec = gen._gen(node)
     else:
-        body = gen._float(node)[0]
+        code, prec = gen._float(node)
+    return code, prec, gen.needs
+
+
+def term_function(fname: str, term_name: str, node: Node, target: str, boolean: bool) -> tuple[str, set[str]]:
+    """Source of ``def fname(state, commands)`` for one term (params as named locals), and its needs."""
+    code, _, needs = term_value(node, target, boolean)
     lines = [f"def {fname}(state, commands):", f'    """{term_name}: {render(node)}"""']
     for name, value in params_used(node).items():
         lines.append(f"    {name} = {value!r}")
-    lines.append(f"    return {body}")
-    return "\n".join(lines), gen.needs
+    lines.append(f"    return {code}")
+    return "\n".join(lines), needs

@@ -178,7 +178,8 @@ def _render(node: Node) -> tuple[str, int]:
             return f"{_wrap(_render(node.a), p + 1)} ** {_wrap(_render(node.b), PRECEDENCE['neg'])}", p
         if node.op in COMPARE:  # never chain: a < b < c means something else
             return f"{_wrap(_render(node.a), p + 1)} {node.op} {_wrap(_render(node.b), p + 1)}", p
-        return f"{_wrap(_render(node.a), p)} {node.op} {_wrap(_render(node.b), p + 1)}", p
+        right = _wrap(_render(node.b), p + 1)
+        return f"{_wrap(_render(node.a), p)} {node.op} {f'({right})' if right.startswith('-') else right}", p
     raise TypeError(f"not an IR node: {node!r}")
 
 
