@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import functools
 
+import numpy as np
+
 from rewardspec.state import LEG_NAMES
 
 
@@ -61,10 +63,26 @@ def _rot_y(xp, c, s, v):
     return _stack(xp, [c * v[..., 0] + s * v[..., 2], v[..., 1] + 0.0 * c, -s * v[..., 0] + c * v[..., 2]])
 
 
+def _freeze(values):
+    return tuple(_freeze(v) for v in values) if isinstance(values, (list, tuple)) else float(values)
+
+
+@functools.lru_cache(maxsize=256)
+def _np_const(values: tuple, dtype: str) -> np.ndarray:
+    a = np.asarray(values, dtype=dtype)
+    a.setflags(write=False)
+    return a
+
+
 def const(xp, like, values):
-    """``values`` (nested lists) as an array of ``xp`` with the dtype (and device) of ``like``."""
+    """``values`` (nested lists) as an array of ``xp`` with the dtype (and device) of ``like``.
+
+    numpy constants are cached (read-only); torch and jax build theirs (jit folds jax's).
+    """
     if xp.__name__ == "torch":
         return xp.as_tensor(values, dtype=like.dtype, device=like.device)
+    if xp is np:
+        return _np_const(_freeze(values), like.dtype.str)
     return xp.asarray(values, dtype=like.dtype)
 
 

@@ -291,7 +291,8 @@ class TorchMujocoBackend:
             actions=self._actions.astype(np.float32),
             last_actions=self._last_actions.astype(np.float32),
         )
-        return {k: torch.from_numpy(np.ascontiguousarray(v)).to(self.device) for k, v in out.items()}
+        out = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in out.items()}
+        return out if self.device.type == "cpu" else {k: v.to(self.device) for k, v in out.items()}
 
     def qpos(self) -> np.ndarray:
         """``(N, 19)`` float64 copy of MuJoCo ``qpos`` (free joint pos, quat wxyz, joints in model order)."""
