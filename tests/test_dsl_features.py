@@ -153,6 +153,22 @@ def test_jax_reward_jits_and_accepts_extra_keys(feat):
     assert set(terms) == set(EXPRS)
 
 
+def test_jax_reward_vmaps_over_stacked_batches(feat):
+    import jax
+    import jax.numpy as jnp
+
+    spec, cj, _ = feat
+    batches = [random_state(6, seed) for seed in (1, 2)]
+    cmds = [random_commands(spec, 6, seed) for seed in (1, 2)]
+    stacked = {k: jnp.stack([jnp.asarray(b[k]) for b in batches]) for k in batches[0]}
+    stacked_cmd = {k: jnp.stack([jnp.asarray(c[k]) for c in cmds]) for k in cmds[0]}
+    totals, _ = jax.vmap(cj.reward)(stacked, stacked_cmd)
+    for i in range(2):
+        one, _ = cj.reward({k: jnp.asarray(v) for k, v in batches[i].items()},
+                           {k: jnp.asarray(v) for k, v in cmds[i].items()})
+        np.testing.assert_allclose(np.asarray(totals[i]), np.asarray(one), rtol=1e-5, atol=1e-5)
+
+
 def test_missing_inputs_are_named(feat):
     import torch
 

@@ -123,3 +123,15 @@ def test_python_dsl_errors():
     # the same checker runs: a vector reward is rejected, located at this file
     with pytest.raises(SpecError, match=r"test_dsl_pydsl\.py:\d+:1: bad: a reward must be one value per env"):
         spec("v", init={"joints": JOINTS}, rewards={"bad": term(square(S.base_lin_vel))})
+
+
+def test_python_spec_extends_yaml(monkeypatch):
+    monkeypatch.chdir(ROOT)
+    stairs_py = spec("stairs", extends="specs/plain.yaml",
+                     rewards={"lin_vel_z": {"scale": 1.5}, "lin_vel_x": {"scale": 2.0},
+                              "total_climb_height": {"scale": 10.0}, "collision": {"scale": 0.0}},
+                     terrain={"type": "pit_stairs", "num_levels": 10, "step_height": 0.15, "step_width": 0.4,
+                              "pit_size": 2.0, "curriculum": True, "max_init_level": 0})
+    stairs = rewardspec.load("specs/stairs.yaml")
+    assert rewardspec.compile(stairs_py, "torch").source == rewardspec.compile(stairs, "torch").source
+    assert stairs_py.terrain == stairs.terrain and stairs_py.init == stairs.init

@@ -16,7 +16,7 @@ import linecache
 from rewardspec.dsl.check import Scope, parse
 from rewardspec.dsl.codegen import HELPERS, PRECEDENCE, REF_FIELD, TARGETS, params_used, term_function, term_value
 from rewardspec.dsl.errors import SpecError
-from rewardspec.dsl.ir import CommandRef, FieldRef, Node, render, walk
+from rewardspec.dsl.ir import FieldRef, Node, render, walk
 from rewardspec.spec import Spec
 
 
@@ -178,8 +178,3 @@ def compile_spec(spec: Spec, target: str = "jax") -> Compiled:
     namespace: dict = {"__name__": f"rewardspec_generated_{target}"}
     exec(compile(source, filename, "exec"), namespace)  # noqa: S102 - source generated from checked IR only
     return Compiled(spec, target, source, namespace, fields, term_ir(spec))
-
-
-def commands_read(node: Node) -> set[str]:
-    """Names of the commands an expression reads."""
-    return {n.name for n in walk(node) if isinstance(n, CommandRef)}

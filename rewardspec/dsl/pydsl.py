@@ -161,13 +161,22 @@ def spec(name: str, **sections):
     Keyword arguments are the YAML top-level keys (``init``, ``rewards``,
     ``terminations``, ``commands``, ``control``, ``terrain``, ``randomization``,
     ``params``, ``episode_s``, ...).  Expressions may be :class:`Expr` or text.
-    Errors are located at the caller's line.
+    ``extends="specs/plain.yaml"`` (relative to the working directory) merges
+    into a YAML parent exactly as a YAML child would.  Errors are located at
+    the caller's line.
     """
-    from rewardspec.dsl.loader import build_spec
+    from rewardspec.dsl.loader import _load_tree, _merge, build_spec
 
     frame = inspect.stack()[1]
     where = f"{frame.filename}:{frame.lineno}:1"
     tree = _tree({"name": name, **sections}, where)
+    if "extends" in tree:  # a YAML parent, path relative to the working directory
+        parent = tree["extends"]
+        if not isinstance(parent, str):
+            raise SpecError(where, "extends", "expected the path of the parent spec")
+        base = _load_tree(parent, (), where, "extends")
+        base.pop("name", None)
+        tree = _merge(base, tree)
     return build_spec(tree, f"<python {frame.filename}:{frame.lineno}>")
 
 
