@@ -1,0 +1,229 @@
+"""Training end to end on real backends: PPO improves, the student learns, resume, eval, play, DDP, CLI errors."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+import yaml
+
+from rma import checkpoint
+from rma.cli import main
+from rma.train import train
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# A quadruped standing spec: reward level trunk and height, penalise motion and large/jerky actions.
+# A random (std 1) policy scores low; PPO raises it within a few iterations on any backend.
+STAND = {
+    "name": "rma_stand",
+    "robot": "a1",
+    "episode_s": 4.0,
+    "control": {"sim_dt": 0.005, "decimation": 4, "kp": 20.0, "kd": 0.5, "action_scale": 0.25},
+    "init": {
+        "base_quat": {"wxyz": [1.0, 0.0, 0.0, 0.0]},
+        "base_pos": [0.0, 0.0, "auto"],
+        "joints": {"FR_hip": -0.1, "FL_hip": 0.1, "RR_hip": -0.1, "RL_hip": 0.1, "FR_thigh": 0.8,
+                   "FL_thigh": 0.8, "RR_thigh": 1.0, "RL_thigh": 1.0, "FR_calf": -1.5, "FL_calf": -1.5,
+                   "RR_calf": -1.5, "RL_calf": -1.5},
+        "dof_pos_noise": 0.1,
+    },
+    "commands": {"vel_x": {"range": [0.0, 0.0]}},
+    "rewards": {
+        "upright": {"expr": "exp(-sum(square(projected_gravity.xy)) / 0.05)", "scale": 1.0},
+        "height": {"expr": "exp(-square(base_height - 0.3) / 0.002)", "scale": 1.0},
+        "dof_vel": {"expr": "sum(square(dof_vel))", "scale": -0.001},
+        "action_rate": {"expr": "sum(square(actions - last_actions))", "scale": -0.05},
+        "action_size": {"expr": "sum(square(actions))", "scale": -0.05},
+    },
+    "terminations": {"down": {"expr": "base_height < 0.15"}},
+    "terrain": {"type": "plane", "curriculum": False},
+    "randomization": {"friction": [0.8, 1.2], "payload": [0.0, 1.0]},
+}
+SMALL = ["model.actor_hidden=[64, 64]", "model.critic_hidden=[64, 64]", "model.encoder_hidden=[32]"]
+FAST_PPO = ["ppo.learning_rate=3e-3", "ppo.schedule=fixed"]
+
+
+@pytest.fixture(scope="module")
+def spec_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("spec") / "stand.yaml"
+    path.write_text(yaml.safe_dump(STAND, sort_keys=False))
+    return str(path)
+
+
+def rows(run_dir):
+    with open(os.path.join(run_dir, "metrics.csv"), newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def flags(spec, run_dir, backend="torch_mujoco", num_envs=8, iterations=2, **extra):
+    return {"backend": backend, "spec": spec, "num_envs": num_envs, "iterations": iterations, "seed": 1,
+            "run_dir": str(run_dir), **extra}
+
+
+@pytest.fixture(scope="module")
+def teacher(spec_path, tmp_path_factory):
+    """A 2-iteration teacher run on torch_mujoco (its checkpoint feeds the student/eval/play tests)."""
+    run = tmp_path_factory.mktemp("teacher") / "run"
+    train(flags(spec_path, run, save_interval=1), SMALL, quiet=True)
+    return str(run)
+
+
+@pytest.mark.parametrize("backend,num_envs,iterations", [("torch_mujoco", 32, 10), ("mjx", 16, 10)])
+def test_ppo_improves_standing(spec_path, tmp_path, backend, num_envs, iterations):
+    run = tmp_path / backend
+    train(flags(spec_path, run, backend, num_envs, iterations), SMALL + FAST_PPO, quiet=True)
+    reward = [float(r["mean_reward"]) for r in rows(run)]
+    first, last = sum(reward[:3]) / 3, sum(reward[-3:]) / 3
+    assert last > first + 0.003, reward  # mean per-step reward rises by > 15 % of its starting magnitude
+    std = [float(r["noise_std"]) for r in rows(run)]
+    assert std[-1] < std[0]
+
+
+def test_student_lowers_the_latent_error(spec_path, teacher, tmp_path):
+    run = tmp_path / "student"
+    ckpt = os.path.join(teacher, "checkpoints", "latest.pt")
+    train(flags(spec_path, run, num_envs=16, iterations=6, phase="student", teacher=ckpt), [], quiet=True)
+    mse = [float(r["latent_mse"]) for r in rows(run)]
+    assert mse[-1] < 0.7 * mse[0] and mse[-1] < min(mse[:3]), mse
+    student = checkpoint.load(os.path.join(run, "checkpoints", "latest.pt"))
+    assert student["kind"] == "student" and student["adaptation"] and student["iteration"] == 6
+
+
+def test_resume_continues_iterations_optimizer_and_normalizer(spec_path, teacher):
+    first = checkpoint.load(os.path.join(teacher, "checkpoints", "latest.pt"))
+    assert first["iteration"] == 2
+    train({"iterations": 4}, [], resume=teacher, quiet=True)
+    ckpt = checkpoint.load(os.path.join(teacher, "checkpoints", "latest.pt"))
+    assert ckpt["iteration"] == 4 and [int(r["iteration"]) for r in rows(teacher)] == [0, 1, 2, 3]
+    updates = 5 * 4  # epochs x minibatches per iteration
+
+    def adam_steps(c):
+        return {float(s["step"]) for s in c["optimizer"]["optimizer"]["state"].values()}
+
+    assert adam_steps(first) == {2.0 * updates} and adam_steps(ckpt) == {4.0 * updates}
+    assert float(ckpt["obs_normalizer"]["count"]) == 2 * float(first["obs_normalizer"]["count"])
+    assert int(rows(teacher)[-1]["steps"]) == 4 * 8 * 24
+    assert os.path.isfile(os.path.join(teacher, "checkpoints", "model_3.pt"))
+
+
+def test_killed_run_resumes_from_its_last_checkpoint(spec_path, tmp_path):
+    run = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "rma", "train", "--backend", "torch_mujoco", "--spec", spec_path,
+           "--num-envs", "4", "--iterations", "1000", "--save-interval", "1", "--run-dir", str(run), "--quiet",
+           *sum((["--set", s] for s in SMALL), [])]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    latest = run / "checkpoints" / "latest.pt"
+    deadline = time.time() + 120
+    try:
+        while time.time() < deadline and proc.poll() is None:
+            if latest.exists() and checkpoint.load(str(latest))["iteration"] >= 2:
+                break
+            time.sleep(0.2)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    done = checkpoint.load(str(latest))["iteration"]
+    assert 2 <= done < 1000
+    train({"iterations": done + 1}, [], resume=str(run), quiet=True)
+    assert checkpoint.load(str(latest))["iteration"] == done + 1
+    assert int(rows(run)[-1]["iteration"]) == done
+
+
+def test_max_minutes_stops_cleanly_with_a_checkpoint(spec_path, tmp_path):
+    run = tmp_path / "timed"
+    metrics = train(flags(spec_path, run, num_envs=4, iterations=10_000, max_minutes=0.01), SMALL, quiet=True)
+    ckpt = checkpoint.load(os.path.join(run, "checkpoints", "latest.pt"))
+    assert 1 <= ckpt["iteration"] == metrics["iteration"] < 10_000
+
+
+def test_eval_cli_writes_the_metrics_json(spec_path, teacher, tmp_path, capsys):
+    out = tmp_path / "eval.json"
+    ckpt = os.path.join(teacher, "checkpoints", "model_1.pt")
+    rc = main(["eval", "--checkpoint", ckpt, "--backend", "torch_mujoco", "--spec", spec_path, "--num-envs", "4",
+               "--seconds", "0.4", "--json", str(out), "--command", "vel_x=0.5"])
+    assert rc == 0 and "fall_rate" in capsys.readouterr().out
+    result = json.loads(out.read_text())
+    for key in ("fall_rate", "forward_speed", "tracking_error", "max_terrain_level", "mean_terrain_level",
+                "total_climb_height", "reward_terms", "num_envs", "seconds", "backend", "spec"):
+        assert key in result
+    assert result["num_envs"] == 4 and result["seconds"] == pytest.approx(0.4) and result["backend"] == "torch_mujoco"
+    assert 0.0 <= result["fall_rate"] <= 1.0 and set(result["reward_terms"]) == set(STAND["rewards"])
+    assert result["tracking_error"] == pytest.approx(abs(result["forward_speed"] - 0.5), abs=0.5)
+
+
+def _gl_backend():
+    """A MUJOCO_GL value that can render here (egl, then osmesa), or None."""
+    probe = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/>"
+             "</worldbody></mujoco>'); r = mujoco.Renderer(m, 8, 8); d = mujoco.MjData(m); "
+             "r.update_scene(d); r.render()")
+    for gl in ("egl", "osmesa"):
+        env = {**os.environ, "MUJOCO_GL": gl}
+        if subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, timeout=60).returncode == 0:
+            return gl
+    return None
+
+
+def test_play_renders_a_gif_and_a_plot(spec_path, teacher, tmp_path):
+    gl = _gl_backend()
+    if gl is None:
+        pytest.skip("no offscreen OpenGL (neither EGL nor OSMesa) on this machine")
+    gif, png = tmp_path / "stand.gif", tmp_path / "terms.png"
+    cmd = [sys.executable, "-m", "rma", "play", "--checkpoint", os.path.join(teacher, "checkpoints", "model_1.pt"),
+           "--backend", "torch_mujoco", "--spec", spec_path, "--seconds", "0.3", "--out", str(gif), "--plot",
+           str(png), "--width", "96", "--height", "72"]
+    res = subprocess.run(cmd, cwd=ROOT, env={**os.environ, "MUJOCO_GL": gl}, capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    from PIL import Image
+
+    with Image.open(gif) as im:
+        assert im.size == (96, 72) and im.n_frames == 16  # 15 steps + the initial pose
+        frame = torch.from_numpy(__import__("numpy").asarray(im.convert("L"), dtype="float32"))
+        assert frame.std() > 1.0  # not a blank image
+    assert png.stat().st_size > 1000
+
+
+def test_ddp_two_gloo_processes(spec_path, tmp_path):
+    run = tmp_path / "ddp"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port", "29517",
+           "-m", "rma", "train", "--backend", "torch_mujoco", "--spec", spec_path, "--num-envs", "4",
+           "--iterations", "2", "--run-dir", str(run), "--quiet", *sum((["--set", s] for s in SMALL), [])]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    res = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert [int(r["steps"]) for r in rows(run)] == [2 * 4 * 24, 2 * 2 * 4 * 24]  # both ranks' envs count
+    assert checkpoint.load(os.path.join(run, "checkpoints", "latest.pt"))["iteration"] == 2
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["eval", "--checkpoint", "nope.pt", "--backend", "torch_mujoco", "--spec", "specs/plain.yaml"], "no such file"),
+    (["train", "--backend", "bullet", "--spec", "specs/plain.yaml"], "invalid choice"),
+    (["train", "--backend", "torch_mujoco", "--spec", "missing.yaml"], "missing.yaml: no such file"),
+    (["train", "--backend", "torch_mujoco", "--spec", "specs/plain.yaml", "--set", "ppo.gama=1"], "unknown key"),
+    (["train", "--backend", "torch_mujoco", "--spec", "specs/plain.yaml", "--phase", "student"], "--teacher"),
+    (["train", "--resume", "/nonexistent/run"], "not an rma run directory"),
+])
+def test_bad_input_is_one_line_exit_2(argv, message):
+    res = subprocess.run([sys.executable, "-m", "rma", *argv], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rma: error:") and message in lines[0], res.stderr
+
+
+def test_bad_spec_and_checkpoint_are_one_line(tmp_path, spec_path):
+    bad_spec = tmp_path / "bad.yaml"
+    bad_spec.write_text(yaml.safe_dump({**STAND, "rewards": {"x": {"expr": "sqaure(dof_vel)", "scale": 1.0}}}))
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"\x00" * 64)
+    for argv in (["train", "--backend", "torch_mujoco", "--spec", str(bad_spec), "--run-dir", str(tmp_path / "r")],
+                 ["eval", "--checkpoint", str(junk), "--backend", "torch_mujoco", "--spec", spec_path]):
+        res = subprocess.run([sys.executable, "-m", "rma", *argv], cwd=ROOT, capture_output=True, text=True,
+                             timeout=120)
+        assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+        assert "Traceback" not in res.stderr
