@@ -75,17 +75,22 @@ class RunLogger:
             csv.writer(fh).writerow([row.get(c, "") for c in self._columns])
         writer = self._tensorboard()
         for key, value in row.items():
-            if key != "iteration" and isinstance(value, (int, float)):
+            if writer is not None and key != "iteration" and isinstance(value, (int, float)):
                 writer.add_scalar(key if "/" in key else f"train/{key}", value, iteration)
         if not self.quiet:
             self._progress(iteration, metrics)
 
     def _tensorboard(self):
+        """The SummaryWriter, or None where the tensorboard package is missing (said once; CSV still written)."""
         if self._writer is None:
-            from torch.utils.tensorboard import SummaryWriter
-
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:
+                print("rma: tensorboard is not installed; logging to metrics.csv only", file=sys.stderr)
+                self._writer = False
+                return None
             self._writer = SummaryWriter(os.path.join(self.run_dir, "tb"))
-        return self._writer
+        return self._writer or None
 
     def _progress(self, iteration: int, m: dict) -> None:
         done = iteration + 1
@@ -103,5 +108,5 @@ class RunLogger:
 
     def close(self) -> None:
         """Flush TensorBoard."""
-        if self._writer is not None:
+        if self._writer:
             self._writer.close()
