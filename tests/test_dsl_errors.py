@@ -101,6 +101,9 @@ def test_columns_point_inside_the_expression():
     with pytest.raises(SpecError) as info:
         parse("1.0 + sqaure(base_height)", SCOPE, "f.yaml:7:11", "t", exact=True)
     assert str(info.value) == "f.yaml:7:17: t: unknown function 'sqaure' (did you mean 'square'?)"
+    with pytest.raises(SpecError) as info:  # leading blanks (quoted YAML) are no indent and keep columns
+        parse("  sqaure(base_height)", SCOPE, "f.yaml:7:11", "t", exact=True)
+    assert str(info.value) == "f.yaml:7:13: t: unknown function 'sqaure' (did you mean 'square'?)"
     with pytest.raises(SpecError) as info:  # not a one-line scalar: point at its start
         parse("1.0 +\n sqaure(base_height)", SCOPE, "f.yaml:7:11", "t", exact=False)
     assert str(info.value).startswith("f.yaml:7:11: t: unknown function")

@@ -85,8 +85,12 @@ def parse(text: str, scope: Scope, where: str = "", context: str = "", exact: bo
 class _Checker:
     def __init__(self, text, scope, where, context, exact):
         self.text, self.scope, self.where, self.context, self.exact = text, scope, where, context, exact
+        self.lead = 0  # blanks stripped before parsing; added back to every column
 
     def fail(self, col: int | None, message: str):
+        """Raise at column ``col`` of the parsed text (None: the start of the expression)."""
+        if col is not None:
+            col += self.lead
         where = shift_where(self.where, col) if (self.exact and col) else self.where
         raise SpecError(where, self.context, message)
 
@@ -96,10 +100,12 @@ class _Checker:
             self.fail(None, "empty expression")
         for i, ch in enumerate(text):
             if ord(ch) > 127:
-                self.fail(i, f"non-ASCII character {ch!r}")
+                self.fail(i, f"non-ASCII character {ch!r}")  # (self.lead is still 0 here)
         flat = text.replace("\n", " ").replace("\r", " ").replace("\t", " ")
+        lead = len(flat) - len(flat.lstrip())  # ast rejects leading blanks as an indent: parse without them
+        self.lead = lead
         try:
-            tree = ast.parse(flat.strip() and flat, mode="eval")
+            tree = ast.parse(flat[lead:], mode="eval")
         except SyntaxError as exc:
             col = (exc.offset - 1) if exc.offset else None
             self.fail(col, f"syntax error: {exc.msg}")
