@@ -108,10 +108,11 @@ terrain:
   type: plane
   curriculum: false
 
+# RMA environment factors, drawn per env at reset.
 randomization:
-  friction: [0.5, 1.25]
-  payload: [0.0, 1.0]        # kg: a handstand carries little
-  com_offset: [-0.02, 0.02]
-  motor_strength: [0.9, 1.1]
-  kp_factor: [0.9, 1.1]
-  kd_factor: [0.9, 1.1]
+  friction: [0.5, 1.25]        # ground friction multiplier
+  payload: [0.0, 1.0]          # kg on the trunk: a handstand carries little
+  com_offset: [-0.02, 0.02]    # m per axis: the balance point matters more than when walking
+  motor_strength: [0.9, 1.1]   # torque multiplier per joint
+  kp_factor: [0.9, 1.1]        # multiplier on kp
+  kd_factor: [0.9, 1.1]        # multiplier on kd

@@ -118,6 +118,6 @@ randomization:
   payload: [0.0, 3.0]          # kg on the trunk
   com_offset: [-0.05, 0.05]    # m per axis, trunk centre of mass shift
   motor_strength: [0.9, 1.1]   # torque multiplier per joint (RMA)
-  kp_factor: [0.9, 1.1]
-  kd_factor: [0.9, 1.1]
+  kp_factor: [0.9, 1.1]        # multiplier on kp
+  kd_factor: [0.9, 1.1]        # multiplier on kd
   push_interval_s: 0.0         # no random pushes: the report mentions none
