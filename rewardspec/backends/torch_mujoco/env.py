@@ -4,16 +4,21 @@ Design (fast and exact):
 
 * The physics state of all envs is one contiguous float64 array
   ``(N, nstate)`` (MuJoCo's ``mjSTATE_FULLPHYSICS`` layout: time, qpos, qvel).
-  ``torch.from_numpy`` wraps it without copying.
-* Each physics step, rewardspec's PD law (:func:`rewardspec.backends._common.pd_torques`)
-  is evaluated for all envs in numpy and ``mujoco.rollout`` advances every env
-  one ``mj_step`` in MuJoCo's C thread pool (the GIL is released), with the
-  torques as ``ctrl`` of the A1's motor actuators.  ``decimation`` such steps
-  make one policy step.
-* Env factors that change the model (friction, payload, CoM offset) live in
-  per-env ``MjModel`` copies (one shared model when the spec randomises none).
-* Derived fields come from :func:`rewardspec.backends._common.canonical_state`,
-  the same code every backend uses.
+* One ``mujoco.rollout`` call per policy step advances every env ``decimation``
+  physics steps in MuJoCo's C thread pool (the GIL is released).
+* rewardspec's PD law (:mod:`rewardspec.backends._common`) is evaluated by
+  MuJoCo itself at every physics step: each env's model turns the A1's
+  torque actuators into affine ones, ``force = kp_eff * ctrl - kp_eff * q -
+  kd_eff * qd`` clipped to ``+-torque_limit``, with ``ctrl = pd_targets(actions)``
+  and ``(kp_eff, kd_eff) = pd_gains(env_factors)``.  With the Euler integrator
+  this is exactly ``pd_torques`` (to rounding; tested against a raw ``mj_step``
+  loop fed with the explicit law).  One call per policy step also keeps the
+  solver warm-start within the step, which ``decimation`` separate calls lose.
+* Env factors live in per-env ``MjModel`` copies (friction, payload, CoM
+  offset, PD gains); one shared model when the spec randomises none of them.
+* ``torques`` (the last physics step's) are recomputed from the state before
+  that step with the same law; derived fields come from
+  :func:`rewardspec.backends._common.canonical_state`, the code every backend uses.
 
 Threads: ``REWARDSPEC_MUJOCO_THREADS`` (default ``min(cpus, num_envs // 16)``; 0 = caller thread).
 """
@@ -48,6 +53,24 @@ def _slice(idx: np.ndarray):
     if idx.size and (np.diff(idx) == 1).all():
         return slice(int(idx[0]), int(idx[-1]) + 1)
     return idx
+
+
+def _make_pd_actuators(model, act, torque_limit: float) -> None:
+    """Turn the A1's torque actuators ``act`` into PD ones: affine bias, force clipped to the torque limit."""
+    import mujoco
+
+    model.actuator_gaintype[act] = mujoco.mjtGain.mjGAIN_FIXED
+    model.actuator_biastype[act] = mujoco.mjtBias.mjBIAS_AFFINE
+    model.actuator_forcelimited[act] = 1
+    model.actuator_forcerange[act] = (-torque_limit, torque_limit)
+
+
+def _set_pd_gains(model, act, kp_eff: np.ndarray, kd_eff: np.ndarray) -> None:
+    """``force = kp_eff * ctrl - kp_eff * q - kd_eff * qd`` for the actuators ``act`` (canonical order)."""
+    model.actuator_gainprm[act, 0] = kp_eff
+    model.actuator_biasprm[act, 0] = 0.0
+    model.actuator_biasprm[act, 1] = -kp_eff
+    model.actuator_biasprm[act, 2] = -kd_eff
 
 
 def _rows_cols(rows: np.ndarray, cols):
@@ -87,7 +110,11 @@ class TorchMujocoBackend:
         self._feet = a1.geom_ids(m, a1.FOOT_GEOMS)
         self._base_mass = float(m.body_mass[self._trunk])
         self._base_ipos = m.body_ipos[self._trunk].copy()
-        per_env = not C.randomization_is_trivial(self._rand)
+        _make_pd_actuators(m, self._ai, spec.control.torque_limit)
+        r = self._rand
+        same_gains = r.motor_strength[0] == r.motor_strength[1] and r.kp_factor[0] == r.kp_factor[1]
+        same_gains = same_gains and r.kd_factor[0] == r.kd_factor[1]
+        per_env = not (C.randomization_is_trivial(r) and same_gains)
         self._models = [copy.copy(m) for _ in range(n)] if per_env else None
         self._step_models = self._models if per_env else [m] * n  # rollout wants one model per env
 
@@ -95,11 +122,12 @@ class TorchMujocoBackend:
         self._nstate = mujoco.mj_stateSize(m, spec_full)
         self._off_q = off_q = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_TIME)
         self._state = np.zeros((n, self._nstate))
-        self._out = np.zeros((n, 1, self._nstate))
+        dec = int(spec.control.decimation)
+        self._out = np.zeros((n, dec, self._nstate))
         self._time = self._state[:, 0]
         self._qpos = self._state[:, off_q : off_q + m.nq]  # views into the batch state
         self._qvel = self._state[:, off_q + m.nq : off_q + m.nq + m.nv]
-        self._ctrl = np.zeros((n, 1, m.nu))
+        self._ctrl = np.zeros((n, dec, m.nu))
 
         self._nthread = _threads(n)
         self._rollout = rollout.Rollout(nthread=self._nthread)
@@ -170,7 +198,9 @@ class TorchMujocoBackend:
         return a
 
     def _apply_factors(self, ids: np.ndarray) -> None:
+        """Write env factors of ``ids`` into their models (the shared model when nothing is randomised)."""
         if self._models is None:
+            _set_pd_gains(self._model, self._ai, self._kp_eff[0], self._kd_eff[0])
             return
         f = self._factors
         for i in ids:
@@ -178,6 +208,7 @@ class TorchMujocoBackend:
             mi.geom_friction[self._feet, 0] = f[i, C.FRICTION]  # ground friction (feet have priority)
             mi.body_mass[self._trunk] = self._base_mass + f[i, C.PAYLOAD]  # payload on the trunk
             mi.body_ipos[self._trunk] = self._base_ipos + f[i, C.COM]  # trunk CoM offset, body frame
+            _set_pd_gains(mi, self._ai, self._kp_eff[i], self._kd_eff[i])  # motor strength, Kp/Kd factors
 
     def _write_root(self, ids, pos, quat, lin_vel_world, ang_vel_world) -> None:
         quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
@@ -239,19 +270,19 @@ class TorchMujocoBackend:
             np.nan_to_num(self._actions, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
         self._push()
         target = C.pd_targets(np, self._actions, self._q0, self._control)
-        tau, kp, kd, lim = self._torques, self._kp_eff, self._kd_eff, self._control.torque_limit
-        for _ in range(int(self._control.decimation)):
-            q, qd = self._qpos[:, self._qi], self._qvel[:, self._vi]  # views when the indices are contiguous
-            # tau = clip(kp_eff * (target - q) - kd_eff * qd), in place (== _common.pd_torques)
-            np.subtract(target, q, out=tau)
-            np.multiply(kp, tau, out=tau)
-            tau -= kd * qd
-            np.clip(tau, -lim, lim, out=tau)
-            self._ctrl[:, 0, self._ai] = tau
-            self._rollout.rollout(
-                self._step_models, self._datas, self._state, self._ctrl, nstep=1, state=self._out, skip_checks=True
-            )
-            self._state[:] = self._out[:, 0]
+        dec = self._ctrl.shape[1]
+        self._ctrl[:, :, self._ai] = target[:, None, :]  # PD targets, held for the policy step
+        before_last = self._state.copy() if dec == 1 else None
+        self._rollout.rollout(
+            self._step_models, self._datas, self._state, self._ctrl, nstep=dec, state=self._out, skip_checks=True
+        )
+        prev = before_last if dec == 1 else self._out[:, dec - 2]  # the state the last physics step started from
+        o, nq = self._off_q, self._model.nq
+        q, qd = prev[:, o : o + nq][:, self._qi], prev[:, o + nq :][:, self._vi]
+        self._torques[:] = np.clip(
+            self._kp_eff * (target - q) - self._kd_eff * qd, -self._control.torque_limit, self._control.torque_limit
+        )
+        self._state[:] = self._out[:, -1]
         self._steps += 1
         bad = C.nonfinite_envs(self._qpos, self._qvel)
         if bad.any():
