@@ -49,6 +49,8 @@ class Node:
 
 @dataclass(frozen=True)
 class Const(Node):
+    """A number or boolean literal."""
+
     value: float | bool
     col: int | None = _meta()
     t: Type | None = _meta()
@@ -56,6 +58,8 @@ class Const(Node):
 
 @dataclass(frozen=True)
 class FieldRef(Node):
+    """A state field of the schema, e.g. ``base_lin_vel``."""
+
     name: str
     col: int | None = _meta()
     t: Type | None = _meta()
@@ -63,6 +67,8 @@ class FieldRef(Node):
 
 @dataclass(frozen=True)
 class ParamRef(Node):
+    """A named constant from the term's or the spec's ``params``."""
+
     name: str
     value: float | None = _meta()  # resolved from the scope; not part of the structure
     col: int | None = _meta()
@@ -71,6 +77,8 @@ class ParamRef(Node):
 
 @dataclass(frozen=True)
 class CommandRef(Node):
+    """``commands.NAME``: a per-env command."""
+
     name: str
     col: int | None = _meta()
     t: Type | None = _meta()
@@ -78,6 +86,8 @@ class CommandRef(Node):
 
 @dataclass(frozen=True)
 class Dt(Node):
+    """``dt``: the policy step of the spec."""
+
     value: float | None = _meta()  # the spec's control.dt
     col: int | None = _meta()
     t: Type | None = _meta()
@@ -85,6 +95,8 @@ class Dt(Node):
 
 @dataclass(frozen=True)
 class Swizzle(Node):
+    """``base.xy``: components of an xyz/wxyz vector."""
+
     base: Node
     comps: str
     col: int | None = _meta()
@@ -94,6 +106,8 @@ class Swizzle(Node):
 
 @dataclass(frozen=True)
 class Index(Node):
+    """``base[selector]``: joints or legs by name or group."""
+
     base: Node
     selector: str
     col: int | None = _meta()
@@ -103,6 +117,8 @@ class Index(Node):
 
 @dataclass(frozen=True)
 class Unary(Node):
+    """``-x`` or ``not x``."""
+
     op: str  # "-" | "not"
     x: Node
     col: int | None = _meta()
@@ -111,6 +127,8 @@ class Unary(Node):
 
 @dataclass(frozen=True)
 class Bin(Node):
+    """``a op b``: arithmetic, comparison or logic."""
+
     op: str  # + - * / ** < <= > >= == != and or
     a: Node
     b: Node
@@ -120,6 +138,8 @@ class Bin(Node):
 
 @dataclass(frozen=True)
 class Call(Node):
+    """``fn(args...)`` of one of the language's functions."""
+
     fn: str
     args: tuple[Node, ...]
     col: int | None = _meta()
