@@ -115,3 +115,12 @@ def test_console_script_in_a_subprocess():
     assert proc.returncode == 1
     assert proc.stderr == f"error: {bad}:5:11: evil: dunder names like '__import__' are not allowed\n"
     assert proc.stdout == ""
+
+
+def test_loading_and_checking_import_no_framework():
+    code = ("import sys, rewardspec, rewardspec.cli; s = rewardspec.load('specs/stairs.yaml'); "
+            "before = [m for m in ('jax', 'torch', 'mujoco', 'pybullet') if m in sys.modules]; "
+            "rewardspec.compile(s, 'torch'); print(before, 'jax' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[] False"
