@@ -330,6 +330,15 @@ def test_jax_reset_draws_fresh_envs_in_jit(backend):
     np.testing.assert_array_equal(np.asarray(new.data.qpos)[[1, 3]], np.asarray(st.data.qpos)[[1, 3]])
     assert not np.allclose(np.asarray(new.env_factors)[[0, 2]], np.asarray(st.env_factors)[[0, 2]])
     assert not np.array_equal(np.asarray(new.rng)[[0, 2]], np.asarray(st.rng)[[0, 2]])
+    # the stateful reset with sampler="jax" (the GPU default) runs the same in-jit draws by mask
+    backend.sampler = "jax"
+    try:
+        backend.reset(env_ids=[3])
+    finally:
+        backend.sampler = "numpy"
+    after = backend.env_state
+    np.testing.assert_array_equal(np.asarray(after.data.qpos)[:3], np.asarray(st.data.qpos)[:3])
+    assert not np.allclose(np.asarray(after.env_factors)[3], np.asarray(st.env_factors)[3])
 
 
 def test_bad_inputs_are_one_line_errors(backend):

@@ -102,7 +102,11 @@ class MjxBackend:
 
     @property
     def env_state(self) -> MjxEnvState:
-        """The batched pure state (a pytree); assign a new one after stepping it functionally."""
+        """The batched pure state (a pytree); assign a new one after stepping it functionally.
+
+        On accelerators the backend's own calls donate this state's buffers:
+        ``jax.tree_util.tree_map(jnp.copy, ...)`` it if you keep it across calls.
+        """
         return self._state
 
     @env_state.setter

@@ -63,7 +63,8 @@ def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=
 
     fused = jax.jit(fused_fn)
     reward = jax.jit(compiled.reward)
-    hold = {"d": b.env_state.data, "s": b.env_state, "r": None}
+    copy = jax.tree_util.tree_map(jnp.copy, b.env_state)  # the backend donates its own state on accelerators
+    hold = {"d": copy.data, "s": jax.tree_util.tree_map(jnp.copy, copy), "r": None}
 
     def run_raw():
         hold["d"] = raw(hold["d"])
