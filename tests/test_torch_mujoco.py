@@ -131,6 +131,7 @@ def test_pd_torques_match_the_law_by_hand():
     rng = np.random.default_rng(2)
     q, qd, a = rng.uniform(-1, 1, (4, 12)), rng.uniform(-5, 5, (4, 12)), rng.uniform(-3, 3, (4, 12))
     env.set_dof_state(q, qd)
+    before = env.qpos(), env._qvel.copy()
     env.step(a)
     f = env.env_factors.double().numpy()
     q0 = a1.default_dof_pos(env.spec.init)
@@ -140,6 +141,15 @@ def test_pd_torques_match_the_law_by_hand():
     np.testing.assert_allclose(st["torques"].numpy(), want, rtol=1e-5, atol=1e-4)
     assert (np.abs(want) == 12.0).any() and (np.abs(want) < 12.0).any()
     np.testing.assert_allclose(st["actions"].numpy(), a, atol=1e-6)
+    exact = C.pd_torques(np, a, q, qd, q0, ctrl, env._factors)  # float64 factors (env_factors is float32)
+    np.testing.assert_allclose(exact, want, rtol=1e-5, atol=1e-5)
+    for i in range(4):  # the force MuJoCo's actuators applied in that physics step is the same law
+        m = env.env_model(i)
+        d = mujoco.MjData(m)
+        d.qpos[:], d.qvel[:] = before[0][i], before[1][i]
+        d.ctrl[a1.actuator_indices(m)] = 0.3 * np.clip(a[i], -100, 100) + q0
+        mujoco.mj_forward(m, d)
+        np.testing.assert_allclose(d.actuator_force[a1.actuator_indices(m)], exact[i], rtol=1e-12, atol=1e-12)
     env.step(np.zeros((4, 12)))
     np.testing.assert_allclose(env.state()["last_actions"].numpy(), a, atol=1e-6)
     env.close()
