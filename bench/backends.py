@@ -7,10 +7,11 @@ One *env step* = one policy step of one env as the trainer sees it:
 ``backend.step(actions)`` (``decimation`` physics steps with rewardspec's PD law),
 ``backend.state()`` (every schema field) and the spec's compiled reward on it
 (torch target; jitted jax target for MJX).  The *raw* loop runs the same engine,
-model, batch and start state for ``decimation`` physics steps per policy step
-with fixed controls and no state extraction:
+model, batch and start state, replaying the torques the env loop applied
+(``decimation`` physics steps per policy step), with no rewardspec code at all:
 
-* pybullet: ``stepSimulation`` on every env's client (the backend's own clients);
+* pybullet: ``setJointMotorControlArray`` + ``stepSimulation`` per physics step on
+  every env's client (the backend's own clients);
 * torch_mujoco: ``mujoco.rollout`` over the batch (MuJoCo's C thread pool), one
   ``MjData`` state per env, the backend's model(s) and thread count;
 * mjx: ``jax.jit(jax.vmap(decimation x mjx.step))`` on the backend's model and data.
@@ -44,63 +45,113 @@ def _commit() -> str:
 
 
 # ------------------------------------------------------------------ raw engine loops
+# Each takes the backend (for its engine objects) and the torques its env loop applied, (T, N, 12) in
+# canonical joint order, and replays them: the same physics, trajectory and contacts, no rewardspec code.
+# ``start()`` picks up the backend's current engine state; ``step()`` is one policy step.
 
 
-def raw_pybullet(backend):
-    """``decimation`` x ``stepSimulation`` per env on the backend's clients, zero torques."""
+def raw_pybullet(backend, torques):
+    """Per env and physics step ``setJointMotorControlArray(TORQUE_CONTROL)`` + ``stepSimulation``."""
     p = backend.worlds[0].p
     dec = int(backend.spec.control.decimation)
-    zeros = [0.0] * 12
+    forces = torques.tolist()
+    t = [0]
 
     def step():
-        for w in backend.worlds:
-            p.setJointMotorControlArray(w.robot, w.joints, p.TORQUE_CONTROL, forces=zeros, physicsClientId=w.cid)
-            for _ in range(dec):
+        f = forces[t[0] % len(forces)]
+        for i, w in enumerate(backend.worlds):
+            for _ in range(dec):  # PyBullet clears joint torques after every stepSimulation
+                p.setJointMotorControlArray(w.robot, w.joints, p.TORQUE_CONTROL, forces=f[i], physicsClientId=w.cid)
                 p.stepSimulation(physicsClientId=w.cid)
+        t[0] += 1
 
-    return step, lambda: None
+    return (lambda: t.__setitem__(0, 0)), step, lambda: None
 
 
-def raw_torch_mujoco(backend):
-    """``mujoco.rollout`` of ``decimation`` steps over the batch, the backend's models and threads."""
+def raw_torch_mujoco(backend, torques):
+    """``mujoco.rollout`` of ``decimation`` steps over the batch with the backend's models and thread count."""
     import mujoco
     from mujoco import rollout
 
+    from rewardspec.robot import a1
+
     n, dec = backend.num_envs, int(backend.spec.control.decimation)
-    models = backend._step_models
+    models = backend._step_models  # one MjModel per env (shared when nothing is randomised)
     datas = [mujoco.MjData(models[0]) for _ in range(max(backend._nthread, 1))]
     runner = rollout.Rollout(nthread=backend._nthread)
-    state = backend._state.copy()
-    ctrl = np.zeros((n, dec, models[0].nu))
-    out = np.zeros((n, dec, state.shape[1]))
+    ctrl = np.zeros((len(torques), n, dec, models[0].nu))
+    ctrl[..., a1.actuator_indices(models[0])] = torques[:, :, None, :]
+    cur = {"t": 0, "state": None, "out": None}
+
+    def start():
+        cur["t"], cur["state"] = 0, backend._state.copy()
+        cur["out"] = np.zeros((n, dec, cur["state"].shape[1]))
 
     def step():
-        runner.rollout(models, datas, state, ctrl, nstep=dec, state=out, skip_checks=True)
-        state[:] = out[:, -1]
+        runner.rollout(
+            models, datas, cur["state"], ctrl[cur["t"] % len(ctrl)], nstep=dec, state=cur["out"], skip_checks=True
+        )
+        cur["state"][:] = cur["out"][:, -1]
+        cur["t"] += 1
 
-    return step, lambda: None
+    return start, step, lambda: None
 
 
-def raw_mjx(backend):
-    """``jit(vmap(decimation x mjx.step))`` on the backend's (unrandomised) model and batched data."""
+def raw_mjx(backend, torques):
+    """``jit(vmap(decimation x mjx.step))`` with the backend's (unrandomised) model, on its device."""
     import jax
     from mujoco import mjx
 
-    mx, dec = backend.core.mx, int(backend.spec.control.decimation)
+    from rewardspec.robot import a1
 
-    def physics(d):
+    mx, dec = backend.core.mx, int(backend.spec.control.decimation)
+    ctrl = np.zeros((*torques.shape[:2], backend.mj_model.nu), np.float32)
+    ctrl[..., a1.actuator_indices(backend.mj_model)] = torques
+    ctrl = jax.device_put(ctrl, backend.device)
+
+    def physics(d, u):
+        d = d.replace(ctrl=u)
         return jax.lax.fori_loop(0, dec, lambda _, x: mjx.step(mx, x), d)
 
     fn = jax.jit(jax.vmap(physics))
-    holder = {"d": backend.env_state.data}
+    cur = {"t": 0, "d": None}
+
+    def start():
+        cur["t"], cur["d"] = 0, backend.env_state.data
 
     def step():
-        holder["d"] = fn(holder["d"])
+        cur["d"] = fn(cur["d"], ctrl[cur["t"] % ctrl.shape[0]])
+        cur["t"] += 1
 
-    return step, lambda: jax.block_until_ready(holder["d"])
+    return start, step, lambda: jax.block_until_ready(cur["d"])
 
 
 RAW = {"pybullet": raw_pybullet, "torch_mujoco": raw_torch_mujoco, "mjx": raw_mjx}
+
+
+def snapshot(backend) -> dict:
+    """The backend's root and joint state (public API), to restart every timed loop from one state."""
+    from rewardspec.backends._common import body_to_world
+
+    s = {k: np.asarray(v, dtype=np.float64) for k, v in ((k, _host(v)) for k, v in backend.state().items())}
+    return {
+        "pos": s["base_pos"],
+        "quat": s["base_quat"],
+        "lin": body_to_world(np, s["base_quat"], s["base_lin_vel"]),
+        "ang": body_to_world(np, s["base_quat"], s["base_ang_vel"]),
+        "q": s["dof_pos"],
+        "qd": s["dof_vel"],
+    }
+
+
+def restore(backend, snap: dict) -> None:
+    """Put the backend back to ``snap``."""
+    backend.set_root_state(snap["pos"], snap["quat"], snap["lin"], snap["ang"])
+    backend.set_dof_state(snap["q"], snap["qd"])
+
+
+def _host(x):
+    return x.detach().cpu().numpy() if hasattr(x, "detach") else np.asarray(x)
 
 
 # ------------------------------------------------------------------ env loop
@@ -114,10 +165,10 @@ def env_loop(backend, compiled, name: str):
         import jax
         import jax.numpy as jnp
 
-        actions = jnp.zeros((n, 12), jnp.float32)
-        cmd = {k: jnp.asarray(v) for k, v in commands.items()}
+        actions = jax.device_put(jnp.zeros((n, 12), jnp.float32), backend.device)
+        cmd = {k: jax.device_put(jnp.asarray(v), backend.device) for k, v in commands.items()}
         reward = jax.jit(compiled.reward)
-        holder = {}
+        holder = {"r": None}
 
         def step():
             backend.step(actions)
@@ -147,22 +198,37 @@ def timed(step, sync, steps: int) -> float:
 
 
 def measure(name: str, spec, batch: int, steps: int, repeats: int, device=None) -> dict:
-    """Env and raw env-steps/s of backend ``name`` at ``batch`` envs (best of ``repeats`` alternations)."""
+    """Env and raw env-steps/s of backend ``name`` at ``batch`` envs (best of ``repeats`` alternations).
+
+    The env loop runs once from a snapshot to record its torques; the raw loop replays
+    them, and every timed loop restarts from the snapshot, so both follow one trajectory.
+    """
     import rewardspec
     from rewardspec.backends import make
 
     t0 = time.perf_counter()
     backend = make(name, spec, batch, seed=0, device=device)
     compiled = rewardspec.compile(spec, target="jax" if name == "mjx" else "torch")
-    loops = {"env": env_loop(backend, compiled, name), "raw": RAW[name](backend)}
-    for step, sync in loops.values():  # warm-up: jit compiles, caches, first contacts
-        timed(step, sync, 3)
+    env_step, env_sync = env_loop(backend, compiled, name)
+    snap = snapshot(backend)
+    torques = []
+    for _ in range(steps):  # also the warm-up (jit compiles, caches)
+        env_step()
+        torques.append(_host(backend.state()["torques"]))
+    raw_start, raw_step, raw_sync = RAW[name](backend, np.stack(torques).astype(np.float64))
+    restore(backend, snap)
+    raw_start()
+    timed(raw_step, raw_sync, 3)  # warm-up
     setup_s = time.perf_counter() - t0
     best = {"env": float("inf"), "raw": float("inf")}
     for _ in range(repeats):
-        for key in ("raw", "env"):
-            backend.reset()
-            best[key] = min(best[key], timed(*loops[key], steps))
+        restore(backend, snap)
+        raw_start()
+        best["raw"] = min(best["raw"], timed(raw_step, raw_sync, steps))
+        restore(backend, snap)
+        best["env"] = min(best["env"], timed(env_step, env_sync, steps))
+    resets = int(backend.num_nonfinite_resets)
+    device = device_name(backend)
     if hasattr(backend, "close"):
         backend.close()
     env_sps, raw_sps = batch * steps / best["env"], batch * steps / best["raw"]
@@ -175,17 +241,21 @@ def measure(name: str, spec, batch: int, steps: int, repeats: int, device=None) 
         "raw_steps_per_s": round(raw_sps, 1),
         "ratio": round(env_sps / raw_sps, 3),
         "physics_steps_per_policy_step": int(spec.control.decimation),
+        "nonfinite_resets": resets,
         "setup_s": round(setup_s, 1),
+        "device": device,
     }
 
 
-def device_name(name: str, device) -> str:
-    """A human name of the device the backend runs on."""
-    if name == "mjx":
-        import jax
+def device_name(backend) -> str:
+    """A human name of the device ``backend`` runs on (the JAX device for MJX, else this CPU)."""
+    dev = backend.device
+    if hasattr(dev, "device_kind"):  # a jax.Device
+        return f"{dev.platform}:{dev.device_kind}"
+    if str(dev).startswith("cuda"):
+        import torch
 
-        d = jax.devices()[0] if device is None else jax.devices(str(device))[0]
-        return f"{d.platform}:{getattr(d, 'device_kind', '')}"
+        return f"cuda:{torch.cuda.get_device_name(dev)}"
     return f"cpu:{platform.processor() or platform.machine()} ({os.cpu_count()} cores)"
 
 
@@ -227,7 +297,6 @@ def main(argv=None) -> int:
     for name in names:
         for batch in batches or (QUICK_BATCH if args.quick else DEFAULT_BATCH)[name]:
             row = {**measure(name, spec, batch, steps, args.repeats, args.device), **meta}
-            row["device"] = device_name(name, args.device)
             print(json.dumps(row), flush=True)
             rows.append(row)
     print(f"\n{'backend':<14}{'batch':>7}{'env steps/s':>14}{'raw steps/s':>14}{'env/raw':>9}  device")

@@ -15,6 +15,7 @@ PyBullet's own foot positions and contact forces stay available for checks:
 
 from __future__ import annotations
 
+import operator
 import tempfile
 
 import numpy as np
@@ -25,6 +26,8 @@ from rewardspec.backends import _common
 from rewardspec.backends.pybullet import frames
 from rewardspec.backends.pybullet.world import World, strip_visuals
 from rewardspec.robot import a1
+
+_POS, _VEL = operator.itemgetter(0), operator.itemgetter(1)  # of a getJointStates entry
 
 
 class PyBulletBackend:
@@ -75,7 +78,8 @@ class PyBulletBackend:
         self.spawn_level = torch.as_tensor(_common.sample_spawn_levels(self._rng, spec.terrain, n), dtype=torch.long)
         self.env_origins = torch.zeros(n, 3)  # every env is its own world, centred on the terrain
         self.num_nonfinite_resets = 0
-        self._cache = None
+        self._cache = None  # state() dict, until the next change
+        self._raw = None  # (N, 13) raw PyBullet base states read since the last change
         self.reset()
 
     @property
@@ -103,6 +107,9 @@ class PyBulletBackend:
         if a.shape != shape:
             raise ValueError(f"pybullet: {what} must have shape {shape}, got {a.shape}")
         return a
+
+    def _invalidate(self) -> None:
+        self._cache = self._raw = None
 
     def _sync_inertial(self, i: int) -> None:
         w = self.worlds[i]
@@ -139,21 +146,22 @@ class PyBulletBackend:
         q, qd = self._q, self._qd
         for _ in range(int(ctrl.decimation)):
             tau = _common.pd_torques(np, a, q, qd, self._q0, ctrl, self._factors)
+            forces = tau.tolist()  # python floats: PyBullet reads them ~2x faster than numpy rows
             for i, w in enumerate(self.worlds):
-                p.setJointMotorControlArray(w.robot, w.joints, torque_mode, forces=tau[i], physicsClientId=w.cid)
+                p.setJointMotorControlArray(w.robot, w.joints, torque_mode, forces=forces[i], physicsClientId=w.cid)
                 p.stepSimulation(physicsClientId=w.cid)
                 states = p.getJointStates(w.robot, w.joints, physicsClientId=w.cid)
-                q[i] = [s[0] for s in states]
-                qd[i] = [s[1] for s in states]
+                q[i] = list(map(_POS, states))
+                qd[i] = list(map(_VEL, states))
         self._torques = tau
         self._last_actions = self._actions
         self._actions = np.clip(a, -ctrl.clip_actions, ctrl.clip_actions)
-        self._cache = None
+        self._invalidate()
         self._reset_exploded()
 
     def _reset_exploded(self) -> None:
         """Reset (and count) envs whose joint or base state is non-finite or faster than ``EXPLODE_QVEL``."""
-        raw = self._read_raw_bases()
+        raw = self._raw = self._read_raw_bases()  # reused by state() unless an env is reset
         bad = _common.nonfinite_envs(
             np.concatenate([raw[:, 0:7], self._q], axis=1), np.concatenate([raw[:, 7:13], self._qd], axis=1)
         )
@@ -161,7 +169,6 @@ class PyBulletBackend:
             ids = np.flatnonzero(bad)
             self.num_nonfinite_resets += len(ids)
             self.reset(ids)
-            self._cache = None
 
     # ------------------------------------------------------------------- state
     def _read_raw_bases(self) -> np.ndarray:
@@ -175,7 +182,7 @@ class PyBulletBackend:
 
     def _read_bases(self):
         """Trunk link pose and world velocities of every env: ``(pos, quat_wxyz, lin_vel, ang_vel)``."""
-        raw = self._read_raw_bases()
+        raw = self._raw if self._raw is not None else self._read_raw_bases()
         ang_vel = raw[:, 10:13]
         pos, quat, lin_vel = frames.inertial_to_link(
             raw[:, 0:3],
@@ -252,7 +259,7 @@ class PyBulletBackend:
             w = self.worlds[i]
             w.p.resetBasePositionAndOrientation(w.robot, pos_i[row], orn[row], physicsClientId=w.cid)
             w.p.resetBaseVelocity(w.robot, lin_i[row], ang[row], physicsClientId=w.cid)
-        self._cache = None
+        self._invalidate()
 
     def set_dof_state(self, pos, vel, env_ids=None) -> None:
         """Set joint positions and velocities ``(len(env_ids), 12)``, canonical order."""
@@ -265,7 +272,7 @@ class PyBulletBackend:
                 w.robot, w.joints, [[v] for v in q[row]], [[v] for v in qd[row]], physicsClientId=w.cid
             )
         self._q[ids], self._qd[ids] = q, qd
-        self._cache = None
+        self._invalidate()
 
     def close(self) -> None:
         """Disconnect every PyBullet client and remove the temporary URDFs."""
