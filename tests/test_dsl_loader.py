@@ -84,11 +84,17 @@ def test_empty_and_non_mapping_files():
         load_text("- a\n- b\n", "x.yaml")
 
 
-def test_multiline_expression_points_at_its_start():
-    text = PARENT.replace('  height: {expr: "base_height - h", scale: 2.0}\n',
-                          "  height:\n    expr: >\n      base_height\n      - sqaure(h)\n")
-    with pytest.raises(SpecError, match=r"^x\.yaml:11:11: height: unknown function 'sqaure'"):
+@pytest.mark.parametrize("style, where", [
+    ("expr: >\n      base_height\n      - sqaure(h)\n", "x.yaml:13:9"),  # folded block
+    ("expr: |\n      base_height\n      - sqaure(h)\n", "x.yaml:13:9"),  # literal block
+    ("expr: base_height\n      - sqaure(h)\n", "x.yaml:12:9"),  # plain scalar wrapped over lines
+    ("expr: \"base_height\n      - sqaure(h)\"\n", "x.yaml:12:9"),  # quoted, wrapped
+])
+def test_multiline_expressions_are_located_exactly(style, where):
+    text = PARENT.replace('  height: {expr: "base_height - h", scale: 2.0}\n', "  height:\n    " + style)
+    with pytest.raises(SpecError) as info:
         load_text(text, "x.yaml")
+    assert str(info.value) == f"{where}: height: unknown function 'sqaure' (did you mean 'square'?)"
 
 
 def test_sections_are_typed():

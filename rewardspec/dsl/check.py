@@ -73,25 +73,33 @@ class Scope:
     dt: float = 0.02
 
 
-def parse(text: str, scope: Scope, where: str = "", context: str = "", exact: bool = True) -> Node:
+def parse(text: str, scope: Scope, where: str = "", context: str = "", exact: bool = True,
+          chars: tuple[str, ...] | None = None) -> Node:
     """Check ``text`` and return its typed IR; errors are located at ``where`` plus the column inside ``text``.
 
     ``exact`` says whether columns inside ``text`` are also columns in the file
-    (one-line YAML scalars); otherwise errors point at the start of the text.
+    (one-line YAML scalars); ``chars``, when given, is the file position of
+    each character (multi-line scalars); otherwise errors point at the start.
     """
-    return _Checker(text, scope, where, context, exact).run()
+    checker = _Checker(text, scope, where, context, exact)
+    checker.chars = chars
+    return checker.run()
 
 
 class _Checker:
     def __init__(self, text, scope, where, context, exact):
         self.text, self.scope, self.where, self.context, self.exact = text, scope, where, context, exact
         self.lead = 0  # blanks stripped before parsing; added back to every column
+        self.chars: tuple[str, ...] | None = None  # file position of each character, if known
 
     def fail(self, col: int | None, message: str):
         """Raise at column ``col`` of the parsed text (None: the start of the expression)."""
         if col is not None:
             col += self.lead
-        where = shift_where(self.where, col) if (self.exact and col) else self.where
+        if self.chars and col is not None:
+            where = self.chars[min(col, len(self.chars) - 1)]
+        else:
+            where = shift_where(self.where, col) if (self.exact and col) else self.where
         raise SpecError(where, self.context, message)
 
     def run(self) -> Node:

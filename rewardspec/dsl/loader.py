@@ -103,6 +103,8 @@ def _merge(base: PMap, over: PMap) -> PMap:
                 out[k] = src[k]
             out.key_where[k], out.val_where[k] = src.key_where[k], src.val_where[k]
             out.val_exact[k] = src.val_exact.get(k, False)
+            if k in src.val_chars:
+                out.val_chars[k] = src.val_chars[k]
     return out
 
 
@@ -175,6 +177,8 @@ def _terms(m: PMap, section: str, spec_params: dict, commands: tuple[str, ...], 
             body = PMap(expr=body)
             body.where = m.key_where[name]
             body.val_where["expr"], body.val_exact["expr"] = m.val_where[name], m.val_exact.get(name, False)
+            if name in m.val_chars:
+                body.val_chars["expr"] = m.val_chars[name]
         body = expect_map(body, m.at(name), name)
         allowed = ("expr", "params", "doc") if boolean else ("expr", "scale", "params", "doc")
         if boolean and "scale" in body:
@@ -191,7 +195,8 @@ def _terms(m: PMap, section: str, spec_params: dict, commands: tuple[str, ...], 
         term_params = _params(_section(body, "params"), f"{name}.params") if "params" in body else {}
         scope = Scope(params={**spec_params, **term_params}, commands=commands, dt=dt)
         where = body.at("expr")
-        node = parse(expr, scope, where, name, exact=body.val_exact.get("expr", False))
+        node = parse(expr, scope, where, name, exact=body.val_exact.get("expr", False),
+                     chars=body.val_chars.get("expr"))
         _check_result(node, boolean, where, name)
         used = {n.name for n in _walk_params(node)}
         for p in term_params:

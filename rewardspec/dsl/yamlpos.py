@@ -18,7 +18,9 @@ class PMap(dict):
     """A mapping with positions: ``where`` (the mapping), ``key_where[k]``, ``val_where[k]``.
 
     ``val_exact[k]`` is True when the value is a one-line scalar, so that a
-    column offset inside its text is also a column offset in the file.
+    column offset inside its text is also a column offset in the file;
+    ``val_chars[k]`` holds the file position of every character of a string
+    value written over several lines (folded, literal or wrapped scalars).
     """
 
     where: str = ""
@@ -28,6 +30,7 @@ class PMap(dict):
         self.key_where: dict[str, str] = {}
         self.val_where: dict[str, str] = {}
         self.val_exact: dict[str, bool] = {}
+        self.val_chars: dict[str, tuple[str, ...]] = {}
 
     def at(self, key: str) -> str:
         """Position of ``key``'s value (falls back to the key, then to the mapping)."""
@@ -61,6 +64,26 @@ def _scalar_start(path: str, node) -> tuple[str, bool]:
     return _pos(path, node.start_mark), False
 
 
+def _char_positions(path: str, node) -> tuple[str, ...] | None:
+    """File position of each character of a multi-line string scalar, by aligning it with the raw text."""
+    start, end = node.start_mark, node.end_mark
+    if not isinstance(node.value, str) or start.line == end.line or start.buffer is None:
+        return None
+    raw = start.buffer[start.pointer:end.pointer]
+    out, ri = [], 0
+    for ch in node.value:
+        if not ch.isspace():  # folding and indentation only change blanks: find the next equal character
+            nxt = raw.find(ch, ri)
+            ri = nxt if nxt >= 0 else ri
+        nl = raw.rfind("\n", 0, ri)
+        line = start.line + raw.count("\n", 0, ri)
+        col = (ri - nl - 1) if nl >= 0 else start.column + ri
+        out.append(f"{path}:{line + 1}:{col + 1}")
+        if not ch.isspace():
+            ri += 1
+    return tuple(out)
+
+
 def _make_loader(path: str):
     class _Loader(yaml.SafeLoader):
         pass
@@ -79,6 +102,9 @@ def _make_loader(path: str):
             out[key] = loader.construct_object(value_node, deep=True)
             out.key_where[key] = kw
             out.val_where[key], out.val_exact[key] = _scalar_start(path, value_node)
+            chars = _char_positions(path, value_node) if isinstance(value_node, yaml.ScalarNode) else None
+            if chars:
+                out.val_chars[key] = chars
         return out
 
     def construct_seq(loader, node):
