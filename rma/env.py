@@ -26,6 +26,7 @@ import torch
 from rma.config import EnvConfig
 from rma.errors import RMAError
 from rma.metrics import EpisodeStats
+from rma.mjx_fast import MaskReset
 
 NUM_ACTIONS = 12
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -89,13 +90,13 @@ class RMAEnv:
         self._noise = self._noise_vector()
         self.state: dict[str, torch.Tensor] = {}
         self.last_terms: dict[str, torch.Tensor] = {}
+        self._mask_reset = MaskReset(backend) if MaskReset.supported(backend, self.device) else None
 
     # ------------------------------------------------------------------ public API
     def reset(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Reset every env; returns the first observation and env factors."""
         self.backend.reset(None)
-        all_ids = torch.arange(self.num_envs, device=self.device)
-        self._clear(all_ids)
+        self._clear(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
         self.state = self._read_state()
         obs = self._observe()
         self.history[:, -1] = obs
@@ -129,12 +130,7 @@ class RMAEnv:
         self.stats.record_step(speed, track, level, state["height_interval"])
         self.stats.record_episodes(dones, terminated, timed_out, self.episode_reward,
                                    self.episode_length.float(), self.episode_terms)
-        ids = dones.nonzero().squeeze(-1)  # the one host sync per step: which envs to re-spawn
-        if ids.numel() > 0:
-            if self.curriculum:
-                self._update_curriculum(ids, terminated)
-            self.backend.reset(ids)
-            self._clear(ids)
+        if self._end_episodes(dones, terminated):
             state = self._read_state()
         self._resample_due_commands()
         self.state = state
@@ -143,6 +139,25 @@ class RMAEnv:
         return Step(obs, self.factors(), rewards, dones, timed_out)
 
     # ------------------------------------------------------------------ internals
+    def _end_episodes(self, dones: torch.Tensor, terminated: torch.Tensor) -> bool:
+        """Curriculum, backend re-spawn and buffer reset of the ended envs; True if the state may have changed.
+
+        MJX on an accelerator resets by mask (no host sync, see :mod:`rma.mjx_fast`); other
+        backends get ``reset(ids)``, which costs one sync (free on the CPU) to find the ids.
+        """
+        if self._mask_reset is None:
+            ids = dones.nonzero().squeeze(-1)
+            if ids.numel() == 0:
+                return False
+        if self.curriculum:
+            self._update_curriculum(dones, terminated)
+        if self._mask_reset is None:
+            self.backend.reset(ids)
+        else:
+            self._mask_reset.reset(dones)
+        self._clear(dones)
+        return True
+
     def _read_state(self) -> dict[str, torch.Tensor]:
         return {k: self._to_torch(v).to(self.device) for k, v in self.backend.state().items()}
 
@@ -171,43 +186,40 @@ class RMAEnv:
                  torch.full((12,), c.noise_dof_vel * c.dof_vel_scale), torch.zeros(NUM_ACTIONS)]
         return (torch.cat(parts) * c.noise_level).to(self.device)
 
-    def _clear(self, ids: torch.Tensor) -> None:
-        """Zero the per-episode buffers of ``ids`` and draw their commands."""
-        self.episode_length[ids] = 0
-        self.episode_reward[ids] = 0.0
-        self.episode_terms[ids] = 0.0
-        self.episode_max_level[ids] = 0.0
-        self.actions[ids] = 0.0
-        self.history[ids] = 0.0
-        self._sample_commands(ids, torch.ones(len(self.command_names), dtype=torch.bool, device=self.device))
+    def _clear(self, mask: torch.Tensor) -> None:
+        """Zero the per-episode buffers where ``mask`` (bool (N,)) and draw those envs' commands."""
+        keep = ~mask
+        self.episode_length *= keep
+        self.episode_reward *= keep
+        self.episode_terms *= keep[:, None]
+        self.episode_max_level *= keep
+        self.actions = self.actions * keep[:, None]
+        self.history *= keep[:, None, None]
+        if self.command_names:
+            self.commands = torch.where(mask[:, None], self._draw_commands(), self.commands)
 
-    def _sample_commands(self, ids: torch.Tensor, which: torch.Tensor) -> None:
-        if not self.command_names:
-            return
-        u = torch.rand(ids.shape[0], len(self.command_names), generator=self.generator, device=self.device)
-        new = self.cmd_lo + u * (self.cmd_hi - self.cmd_lo)  # uniform in [lo, hi]
-        self.commands[ids] = torch.where(which, new, self.commands[ids])
+    def _draw_commands(self) -> torch.Tensor:
+        u = torch.rand(self.commands.shape, generator=self.generator, device=self.device)
+        return self.cmd_lo + u * (self.cmd_hi - self.cmd_lo)  # uniform in [lo, hi]
 
     def _resample_due_commands(self) -> None:
         """Redraw each command whose ``resample_s`` period divides the episode length (no host sync)."""
         if not self.command_names:
             return
         due = (self.episode_length[:, None] % self.resample_steps == 0) & (self.episode_length[:, None] > 0)
-        u = torch.rand(self.commands.shape, generator=self.generator, device=self.device)
-        self.commands = torch.where(due, self.cmd_lo + u * (self.cmd_hi - self.cmd_lo), self.commands)
+        self.commands = torch.where(due, self._draw_commands(), self.commands)
 
-    def _update_curriculum(self, ids: torch.Tensor, terminated: torch.Tensor) -> None:
-        """legged_gym terrain curriculum on the spawn ring of the envs ``ids`` that just ended."""
+    def _update_curriculum(self, ended: torch.Tensor, terminated: torch.Tensor) -> None:
+        """legged_gym terrain curriculum on the spawn ring of the envs where ``ended`` (bool (N,))."""
         spawn = self._spawn_levels()
-        climbed = self.episode_max_level[ids].long() - spawn[ids]  # levels gained above the spawn ring
+        climbed = self.episode_max_level.long() - spawn  # levels gained above the spawn ring
         up = climbed >= self.cfg.promote_levels
-        down = terminated[ids] & (climbed < 1)  # fell without climbing a level
-        new = spawn[ids] + up.long() - down.long()
+        down = terminated & (climbed < 1)  # fell without climbing a level
+        new = spawn + up.long() - down.long()
         top = max(self.num_levels - self.cfg.promote_levels, 0)  # highest spawn that can still promote
         rand = torch.randint(0, top + 1, new.shape, generator=self.generator, device=self.device)
         new = torch.where(new > top, rand, new.clamp_min(0))  # solved the top: a random ring (legged_gym)
-        spawn[ids] = new
-        self._write_spawn(spawn)
+        self._write_spawn(torch.where(ended, new, spawn))
 
     def _spawn_levels(self) -> torch.Tensor:
         """The backend's spawn rings as a long tensor on the env device (torch, numpy or JAX storage)."""
@@ -219,6 +231,10 @@ class RMAEnv:
         return self._to_torch(current).to(self.device).long().clone()
 
     def _write_spawn(self, spawn: torch.Tensor) -> None:
+        """Hand the spawn rings (long (N,)) to the backend in its own storage."""
+        if self._mask_reset is not None:
+            self._mask_reset.write_spawn(spawn)
+            return
         current = self.backend.spawn_level
         if isinstance(current, torch.Tensor):
             current.copy_(spawn.to(current.device, current.dtype))

@@ -70,7 +70,7 @@ def prepare(ckpt_path: str, backend: str, spec_path: str, num_envs: int, device:
     if env.num_levels:
         if not 0 <= spawn_level <= env.num_levels:
             raise RMAError(f"--spawn-level {spawn_level}: the terrain has levels 0..{env.num_levels}")
-        env._write_spawn(torch.full((env.num_envs,), spawn_level, dtype=torch.long))
+        env._write_spawn(torch.full((env.num_envs,), spawn_level, dtype=torch.long, device=env.device))
     return env, Policy(ckpt, env.device, ckpt_path), ckpt
 
 

@@ -102,12 +102,13 @@ def test_time_outs_are_not_falls(tmp_path):
 def test_curriculum_promotes_and_demotes(tmp_path):
     pit = {"type": "pit_stairs", "num_levels": 10, "step_height": 0.15, "curriculum": True}
     spec, compiled = load_spec(write_spec(tmp_path / "pit.yaml", terrain=pit))
-    env = make_env("torch_mujoco", spec, compiled, 3, 0, "cpu", EnvConfig())
+    env = make_env("torch_mujoco", spec, compiled, 4, 0, "cpu", EnvConfig())
     env.reset()
-    env._write_spawn(torch.tensor([3, 3, 3]))
-    env.episode_max_level[:] = torch.tensor([5.0, 3.0, 3.0])  # climbed 2 / none / none
-    env._update_curriculum(torch.tensor([0, 1, 2]), torch.tensor([False, True, False]))
-    assert env._spawn_levels().tolist() == [4, 2, 3]  # promoted, demoted (fell), unchanged (timed out)
+    env._write_spawn(torch.tensor([3, 3, 3, 3]))
+    env.episode_max_level[:] = torch.tensor([5.0, 3.0, 3.0, 6.0])  # climbed 2 / none / none / 3
+    env._update_curriculum(torch.tensor([True, True, True, False]), torch.tensor([False, True, False, False]))
+    # promoted, demoted (fell), unchanged (timed out), unchanged (still running)
+    assert env._spawn_levels().tolist() == [4, 2, 3, 3]
 
 
 def test_episode_stats_definitions():
@@ -124,3 +125,23 @@ def test_episode_stats_definitions():
     assert m["total_climb_height"] == pytest.approx(0.45)  # mean of 2*0.15 and 4*0.15
     assert m["fall_rate"] == pytest.approx(1 / 3) and m["episode_reward"] == 2.0  # 1 ended + 2 running
     assert m["episode_length_s"] == pytest.approx(0.2) and m["reward_terms"] == {"a": 1.5}
+
+
+def test_mjx_mask_reset_path_respawns_only_the_fallen(tmp_path):
+    """The GPU path (reset by mask, no host sync) exercised with MJX on the CPU."""
+    from rma.mjx_fast import MaskReset
+
+    spec, compiled = load_spec(write_spec(tmp_path / "stand.yaml"))
+    env = make_env("mjx", spec, compiled, 16, 0, "cpu", EnvConfig())  # 16 envs: the JIT cache of test_rma_train
+    env._mask_reset = MaskReset(env.backend)
+    env.reset()
+    for _ in range(3):
+        env.step(torch.zeros(16, 12))
+    lying = torch.tensor([[0.0, 0.0, 0.08]])
+    env.backend.set_root_state(lying, torch.tensor([[0.7071, 0.7071, 0.0, 0.0]]), torch.zeros(1, 3),
+                               torch.zeros(1, 3), env_ids=[1])
+    step = env.step(torch.zeros(16, 12))
+    assert step.dones.nonzero().flatten().tolist() == [1]
+    assert env.episode_length[:3].tolist() == [4, 0, 4]
+    assert float(env.state["base_height"][1]) > 0.2  # env 1 stands again at its spawn
+    assert env.stats.read(env.dt, True)["falls"] == 1
