@@ -15,6 +15,7 @@ import os
 from rewardspec import state as schema
 from rewardspec.dsl.check import RESERVED, Scope, parse
 from rewardspec.dsl.errors import SpecError, did_you_mean
+from rewardspec.dsl.ir import FieldRef, ParamRef, walk
 from rewardspec.dsl.sections import (
     ROBOTS,
     build_commands,
@@ -208,14 +209,10 @@ def _terms(m: PMap, section: str, spec_params: dict, commands: tuple[str, ...], 
 
 
 def _walk_params(node):
-    from rewardspec.dsl.ir import ParamRef, walk
-
     return [n for n in walk(node) if isinstance(n, ParamRef)]
 
 
 def _names(node) -> list[str]:
-    from rewardspec.dsl.ir import FieldRef, ParamRef, walk
-
     return [n.name for n in walk(node) if isinstance(n, (FieldRef, ParamRef))]
 
 
