@@ -210,6 +210,30 @@ def test_matches_a_raw_mj_step_loop_with_the_same_torques(quad):
     np.testing.assert_allclose(quad.qpos()[0], d.qpos, atol=1e-9)
 
 
+def test_geometric_foot_contact_agrees_with_mujoco_contact_forces(quad):
+    quad.reset()
+    m = quad.model
+    d = mujoco.MjData(m)
+    feet = list(a1.geom_ids(m, a1.FOOT_GEOMS))
+    rng = np.random.default_rng(0)
+    f6, agree, total = np.zeros(6), 0, 0
+    for _ in range(40):
+        quad.step(rng.normal(0.0, 0.5, (4, 12)))
+        contact = quad.state()["foot_contact"].numpy() > 0.5
+        for i in range(4):
+            d.qpos[:], d.qvel[:] = quad.qpos()[i], quad._qvel[i]
+            mujoco.mj_forward(m, d)
+            force = np.zeros(4)
+            for c in range(d.ncon):
+                for k, g in enumerate(feet):
+                    if g in (d.contact[c].geom1, d.contact[c].geom2):
+                        mujoco.mj_contactForce(m, d, c, f6)
+                        force[k] += f6[0]
+            agree += int(((force > 1.0) == contact[i]).sum())
+            total += 4
+    assert agree / total > 0.95
+
+
 def test_exploding_and_nonfinite_envs_are_reset_and_counted(quad):
     quad.reset()
     start = quad.num_nonfinite_resets

@@ -68,8 +68,12 @@ FOOT_RADIUS = 0.02
 STAND_CLEARANCE = 0.01
 """m, gap left under the lowest foot by :func:`standing_height`."""
 
-CONTACT_TOL = 0.002
-"""m, a probe within this distance of the terrain surface counts as touching (geometric contacts)."""
+CONTACT_TOL = 0.0005
+"""m, a probe within this distance of the terrain surface counts as touching (geometric contacts).
+
+Chosen against the engines' own contacts (normal force > 1 N) under random actions: 0.5 mm
+agrees in ~97 % of foot-steps with MuJoCo (soft contacts penetrate) and ~98.6 % with PyBullet
+(whose resting feet hover a fraction of a millimetre above the ground)."""
 
 TRUNK_HALF_EXTENTS = (0.1335, 0.097, 0.057)
 """m, half-sizes of the URDF's trunk collision box; its 8 corners are the trunk's contact probes."""
