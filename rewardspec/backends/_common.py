@@ -17,6 +17,7 @@ Contacts are geometric, identical in every engine (documented in the schema):
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -251,9 +252,15 @@ def _height_above(xp, points, terrain):
     return points[..., 2] - terrain_geometry.height_at(xp, points[..., 0], points[..., 1], terrain)
 
 
-def _trunk_corners() -> list[tuple[float, float, float]]:
+@functools.cache
+def _trunk_corners() -> tuple[tuple[float, float, float], ...]:
     hx, hy, hz = a1.TRUNK_HALF_EXTENTS
-    return [(sx * hx, sy * hy, sz * hz) for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+    return tuple((sx * hx, sy * hy, sz * hz) for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1))
+
+
+_THIGH_PTS = tuple(p for p, _ in a1.THIGH_PROBES)
+_CALF_PTS = tuple(p for p, _ in a1.CALF_PROBES)
+_RADII = (a1.FOOT_RADIUS, a1.KNEE_RADIUS, *(r for _, r in a1.THIGH_PROBES), *(r for _, r in a1.CALF_PROBES))
 
 
 def canonical_state(
@@ -277,9 +284,7 @@ def canonical_state(
     velocities are already in the body frame; joint arrays are canonical order.
     """
     n = base_pos.shape[0]
-    thigh_pts = [p for p, _ in a1.THIGH_PROBES]
-    calf_pts = [p for p, _ in a1.CALF_PROBES]
-    legs = leg_points_local(xp, dof_pos, thigh_pts, calf_pts)  # (N, 4, P, 3): foot, knee, thigh.., calf..
+    legs = leg_points_local(xp, dof_pos, _THIGH_PTS, _CALF_PTS)  # (N, 4, P, 3): foot, knee, thigh.., calf..
     p = legs.shape[-2]
     corners = xp.abs(base_pos[:, None, :1]) * 0.0 + const(xp, base_pos, _trunk_corners())  # (N, 8, 3)
     pts = xp.concatenate([legs.reshape((n, 4 * p, 3)), corners], axis=-2)
@@ -287,13 +292,12 @@ def canonical_state(
     heights = _height_above(xp, to_world(xp, base_pos, base_quat, pts, rot), terrain)  # (N, 4P + 8)
 
     # clearance of each probe: height above terrain minus its radius (foot, knee, thigh, calf probes)
-    radii = [a1.FOOT_RADIUS, a1.KNEE_RADIUS] + [r for _, r in a1.THIGH_PROBES] + [r for _, r in a1.CALF_PROBES]
-    gap = heights[:, : 4 * p].reshape((n, 4, p)) - const(xp, base_pos, radii)
+    gap = heights[:, : 4 * p].reshape((n, 4, p)) - const(xp, base_pos, _RADII)
     tol = a1.CONTACT_TOL
     zero = xp.abs(base_pos[:, 0]) * 0.0  # +0.0 with the input's dtype/device
     one = zero + 1.0
-    thigh = xp.amin(gap[..., 1 : 2 + len(thigh_pts)], axis=-1) < tol  # knee or thigh probes, (N, 4)
-    calf = xp.amin(gap[..., 2 + len(thigh_pts) :], axis=-1) < tol
+    thigh = xp.amin(gap[..., 1 : 2 + len(_THIGH_PTS)], axis=-1) < tol  # knee or thigh probes, (N, 4)
+    calf = xp.amin(gap[..., 2 + len(_THIGH_PTS) :], axis=-1) < tol
     trunk = xp.amin(heights[:, 4 * p :], axis=-1) < tol
     undesired = (
         xp.where(thigh, one[:, None], zero[:, None]).sum(-1)

@@ -82,7 +82,10 @@ def const(xp, like, values):
     if xp.__name__ == "torch":
         return xp.as_tensor(values, dtype=like.dtype, device=like.device)
     if xp is np:
-        return _np_const(_freeze(values), like.dtype.str)
+        try:  # tuples of floats hash directly; lists are frozen first
+            return _np_const(values, like.dtype.str)
+        except TypeError:
+            return _np_const(_freeze(values), like.dtype.str)
     return xp.asarray(values, dtype=like.dtype)
 
 
@@ -104,6 +107,22 @@ def leg_offsets() -> dict[str, dict[str, tuple[float, float, float]]]:
     return out
 
 
+@functools.lru_cache(maxsize=16)
+def _leg_tables(thigh_pts: tuple, calf_pts: tuple) -> tuple[tuple, ...]:
+    """Constant point tables of :func:`leg_points_local` as nested float tuples (hashable, cached)."""
+    off = leg_offsets()
+
+    def table(rows):
+        return tuple(tuple(tuple(float(c) for c in p) for p in row) for row in rows)
+
+    return (
+        table([[off[leg]["knee"], *thigh_pts] for leg in LEG_NAMES]),  # (4, 1+Pt, 3), thigh frames
+        table([[off[leg]["foot"], *calf_pts] for leg in LEG_NAMES]),  # (4, 1+Pc, 3), calf frames
+        table([[off[leg]["thigh"]] for leg in LEG_NAMES]),  # (4, 1, 3), thigh joints in the hip frames
+        table([[off[leg]["hip"]] for leg in LEG_NAMES]),  # (4, 1, 3), hip joints in the trunk frame
+    )
+
+
 def leg_points_local(xp, dof_pos, thigh_pts=(), calf_pts=()):
     """Points of all four legs in the trunk frame, ``(..., 4, P, 3)``, legs in canonical order.
 
@@ -111,15 +130,12 @@ def leg_points_local(xp, dof_pos, thigh_pts=(), calf_pts=()):
     centre, the knee (calf joint), then ``thigh_pts`` (fixed in the thigh link
     frame) and ``calf_pts`` (fixed in the calf link frame), each a 3-tuple.
     """
-    off = leg_offsets()
     q = dof_pos.reshape(tuple(dof_pos.shape[:-1]) + (len(LEG_NAMES), 3))
     ch, sh = xp.cos(q[..., 0:1]), xp.sin(q[..., 0:1])  # (..., 4, 1): broadcast over points
     ct, st = xp.cos(q[..., 1:2]), xp.sin(q[..., 1:2])
     cc, sc = xp.cos(q[..., 1:2] + q[..., 2:3]), xp.sin(q[..., 1:2] + q[..., 2:3])
-    in_thigh = const(xp, dof_pos, [[off[leg]["knee"], *thigh_pts] for leg in LEG_NAMES])  # (4, 1+Pt, 3)
-    in_calf = const(xp, dof_pos, [[off[leg]["foot"], *calf_pts] for leg in LEG_NAMES])  # (4, 1+Pc, 3)
-    thigh_origin = const(xp, dof_pos, [[off[leg]["thigh"]] for leg in LEG_NAMES])  # (4, 1, 3), hip frame
-    hip_origin = const(xp, dof_pos, [[off[leg]["hip"]] for leg in LEG_NAMES])  # (4, 1, 3), trunk frame
+    tables = _leg_tables(tuple(map(tuple, thigh_pts)), tuple(map(tuple, calf_pts)))
+    in_thigh, in_calf, thigh_origin, hip_origin = (const(xp, dof_pos, t) for t in tables)
     a = thigh_origin + _rot_y(xp, ct, st, in_thigh)  # knee, thigh points (hip frame)
     b = a[..., 0:1, :] + _rot_y(xp, cc, sc, in_calf)  # foot, calf points (hip frame)
     pts = xp.concatenate([b[..., 0:1, :], a[..., 0:1, :], a[..., 1:, :], b[..., 1:, :]], axis=-2)
