@@ -33,6 +33,9 @@ def make_env(backend_name: str, spec, compiled, num_envs: int, seed: int, device
 
     if backend_name not in BACKEND_NAMES:
         raise RMAError(f"--backend {backend_name!r}: choose one of {', '.join(BACKEND_NAMES)}")
+    if backend_name == "mjx" and str(device).startswith("cuda"):
+        # JAX would grab 75 % of the GPU at import; leave room for the torch networks and rollout buffers
+        os.environ.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", "0.5")
     try:
         backend = make(backend_name, spec, num_envs, seed=seed, device=device)
     except BackendError as exc:

@@ -94,6 +94,7 @@ class TrainConfig:
     save_interval: int = 50  # iterations between checkpoints
     save_minutes: float = 2.0  # ... or minutes of wall time, whichever comes first
     max_minutes: float = 0.0  # stop cleanly (and checkpoint) after this much wall time; 0 = never
+    torch_threads: int = 0  # torch intra-op threads; 0 = 1 on a CPU device (the simulator owns the cores)
     env: EnvConfig = field(default_factory=EnvConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
@@ -112,6 +113,21 @@ def default_num_envs(backend: str, device: str) -> int:
     if backend == "mjx" and device.startswith("cuda"):
         return 4096
     return 32 if backend == "mjx" else 16
+
+
+def set_torch_threads(requested: int, device: str) -> None:
+    """Apply ``torch_threads``: tiny per-step tensors on a CPU run fastest single-threaded.
+
+    With the default 0, a CPU device gets one intra-op thread: torch's OpenMP
+    workers otherwise spin against the simulator's threads (measured 4.5x
+    slower env steps on 2 shared cores).  GPU runs keep torch's default.
+    """
+    import torch
+
+    if requested > 0:
+        torch.set_num_threads(requested)
+    elif not str(device).startswith("cuda"):
+        torch.set_num_threads(1)
 
 
 def to_dict(cfg: TrainConfig) -> dict:

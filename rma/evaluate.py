@@ -15,7 +15,7 @@ import torch
 
 from rma import checkpoint
 from rma.build import load_spec, make_env
-from rma.config import from_dict
+from rma.config import from_dict, set_torch_threads
 from rma.errors import RMAError
 from rma.models import StudentPolicy
 
@@ -62,6 +62,7 @@ def prepare(ckpt_path: str, backend: str, spec_path: str, num_envs: int, device:
     ckpt = checkpoint.load(ckpt_path)
     cfg = from_dict(ckpt["config"])
     cfg.env.curriculum = False
+    set_torch_threads(0, device)
     spec, compiled = load_spec(spec_path)
     torch.manual_seed(seed)
     env = make_env(backend, spec, compiled, num_envs, seed, device, cfg.env)

@@ -10,7 +10,15 @@ import torch
 
 from rma import checkpoint
 from rma.build import load_spec, make_env
-from rma.config import TrainConfig, apply_overrides, default_device, default_num_envs, from_dict, to_dict
+from rma.config import (
+    TrainConfig,
+    apply_overrides,
+    default_device,
+    default_num_envs,
+    from_dict,
+    set_torch_threads,
+    to_dict,
+)
 from rma.distributed import init, rank_device, shutdown
 from rma.errors import RMAError
 from rma.logger import RunLogger
@@ -65,6 +73,7 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
     dist = init(cfg.device)
     try:
         device = rank_device(cfg.device, dist)
+        set_torch_threads(cfg.torch_threads, device)
         spec, compiled = load_spec(cfg.spec)
         ckpt = None
         if resume:

@@ -1,0 +1,105 @@
+"""Trainer throughput, side by side in one process: raw backend loop vs RMAEnv vs full PPO iterations.
+
+    python -m rma.bench --backend mjx --spec specs/plain.yaml --num-envs 4096 --steps 200 --iterations 5
+
+Prints (and with ``--json`` writes) env steps/s of
+
+* ``backend``: ``backend.step(a)`` + ``backend.state()`` with fixed actions (the engine plus the schema);
+* ``env``: :meth:`rma.env.RMAEnv.step` (adds the compiled reward, terminations, resets, observations);
+* ``train``: whole teacher iterations (policy inference, env, PPO update) as ``rma train`` runs them,
+
+and the ratios ``env/backend`` and ``train/backend``.  Each phase is warmed up
+first (JIT compiles excluded) and timed to a device synchronisation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import torch
+
+from rma.build import load_spec, make_env
+from rma.config import TrainConfig, apply_overrides, default_device, set_torch_threads
+from rma.distributed import Dist
+from rma.errors import RMAError
+from rma.logger import RunLogger
+
+
+def _sync(env) -> None:
+    """Wait for the device: read one number of the backend state and of torch."""
+    float(env._to_torch(env.backend.state()["base_pos"]).sum())
+    if env.device.type == "cuda":
+        torch.cuda.synchronize(env.device)
+
+
+def bench(backend: str, spec_path: str, num_envs: int, steps: int, iterations: int, device: str,
+          overrides: list[str]) -> dict:
+    """Measure the three loops; returns a dict of steps/s and ratios."""
+    from rma.runner import TeacherRunner
+
+    cfg = apply_overrides(TrainConfig(backend=backend, spec=spec_path, num_envs=num_envs, device=device), overrides)
+    set_torch_threads(cfg.torch_threads, device)
+    spec, compiled = load_spec(spec_path)
+    env = make_env(backend, spec, compiled, num_envs, cfg.seed, device, cfg.env)
+    env.reset()
+    actions = torch.zeros(num_envs, 12, device=env.device)
+    out = {"backend": backend, "spec": spec_path, "num_envs": num_envs, "device": str(env.device)}
+    if env.device.type == "cuda":
+        out["card"] = torch.cuda.get_device_name(env.device)
+
+    def timed(fn, n):
+        fn()  # warm-up (JIT)
+        fn()
+        _sync(env)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        _sync(env)
+        return time.perf_counter() - t0
+
+    def raw():
+        env.backend.step(actions)
+        env.backend.state()
+
+    out["backend_steps_per_s"] = num_envs * steps / timed(raw, steps)
+    env.reset()
+    out["env_steps_per_s"] = num_envs * steps / timed(lambda: env.step(actions), steps)
+    runner = TeacherRunner(cfg, env, Dist(), RunLogger("", enabled=False), time.time())
+    per_iter = num_envs * cfg.ppo.num_steps_per_env
+    out["train_steps_per_s"] = per_iter * iterations / timed(runner.train_iteration, iterations)
+    out["env_over_backend"] = out["env_steps_per_s"] / out["backend_steps_per_s"]
+    out["train_over_backend"] = out["train_steps_per_s"] / out["backend_steps_per_s"]
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI entry point."""
+    p = argparse.ArgumentParser(prog="python -m rma.bench", description=__doc__.splitlines()[0])
+    p.add_argument("--backend", required=True, choices=("mjx", "torch_mujoco", "pybullet"))
+    p.add_argument("--spec", required=True)
+    p.add_argument("--num-envs", type=int, default=16)
+    p.add_argument("--steps", type=int, default=50)
+    p.add_argument("--iterations", type=int, default=3)
+    p.add_argument("--device", default="")
+    p.add_argument("--set", action="append", default=[])
+    p.add_argument("--json")
+    args = p.parse_args(argv)
+    try:
+        result = bench(args.backend, args.spec, args.num_envs, args.steps, args.iterations,
+                       args.device or default_device(args.backend), args.set)
+    except RMAError as exc:
+        print(f"rma.bench: error: {exc}", file=sys.stderr)
+        return 2
+    for key, value in result.items():
+        print(f"{key:<22} {value:,.3f}" if isinstance(value, float) else f"{key:<22} {value}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(result, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
