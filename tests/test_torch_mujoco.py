@@ -267,6 +267,8 @@ def test_bad_input_is_a_one_line_backend_error(env):
         env.reset([8])
     with pytest.raises(BackendError, match="quat_wxyz must have shape"):
         env.set_root_state(np.zeros((8, 3)), np.zeros((8, 3)), np.zeros((8, 3)), np.zeros((8, 3)))
+    with pytest.raises(BackendError, match="quat_wxyz must be non-zero"):
+        env.set_root_state(np.zeros((8, 3)), np.zeros((8, 4)), np.zeros((8, 3)), np.zeros((8, 3)))
     with pytest.raises(BackendError, match="pos contains non-finite values"):
         env.set_dof_state(np.full((8, 12), np.nan), np.zeros((8, 12)))
     with pytest.raises(BackendError, match="torch_mujoco: control.kp must be > 0"):

@@ -124,7 +124,6 @@ class TorchMujocoBackend:
         self._state = np.zeros((n, self._nstate))
         dec = int(spec.control.decimation)
         self._out = np.zeros((n, dec, self._nstate))
-        self._time = self._state[:, 0]
         self._qpos = self._state[:, off_q : off_q + m.nq]  # views into the batch state
         self._qvel = self._state[:, off_q + m.nq : off_q + m.nq + m.nv]
         self._ctrl = np.zeros((n, dec, m.nu))
@@ -211,7 +210,10 @@ class TorchMujocoBackend:
             _set_pd_gains(mi, self._ai, self._kp_eff[i], self._kd_eff[i])  # motor strength, Kp/Kd factors
 
     def _write_root(self, ids, pos, quat, lin_vel_world, ang_vel_world) -> None:
-        quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+        norm = np.linalg.norm(quat, axis=-1, keepdims=True)
+        if (norm < 1e-9).any():
+            raise BackendError(f"{self.name}: quat_wxyz must be non-zero quaternions")
+        quat = quat / norm
         self._qpos[ids, 0:3] = pos
         self._qpos[ids, 3:7] = quat
         self._qvel[ids, 0:3] = lin_vel_world  # MuJoCo free joint: linear velocity in the world frame
@@ -258,7 +260,7 @@ class TorchMujocoBackend:
         self._qvel[_rows_cols(ids, self._vi)] = self._array(vel, "dof vel", (NUM_JOINTS,), k)
 
     def step(self, actions) -> None:
-        """One policy step: ``decimation`` physics steps, PD torques recomputed before each."""
+        """One policy step: ``decimation`` physics steps, the PD law re-evaluated at each (targets held)."""
         if isinstance(actions, torch.Tensor):
             actions = actions.detach().cpu().numpy()
         a = np.asarray(actions, dtype=np.float64)
@@ -317,7 +319,7 @@ class TorchMujocoBackend:
             base_ang_vel=qvel[:, 3:6],
             dof_pos=qpos[:, self._qi],
             dof_vel=qvel[:, self._vi],
-            default_dof_pos=self._q0_32,
+            default_dof_pos=self._q0_32.copy(),  # callers may write into the returned tensors
             torques=self._torques.astype(np.float32),
             actions=self._actions.astype(np.float32),
             last_actions=self._last_actions.astype(np.float32),
@@ -331,7 +333,8 @@ class TorchMujocoBackend:
 
     @property
     def model(self):
-        """The shared ``mujoco.MjModel`` (per-env copies differ only in friction, trunk mass and CoM)."""
+        """The shared ``mujoco.MjModel``, its actuators made PD (per-env copies differ in friction, trunk mass,
+        CoM and PD gains)."""
         return self._model
 
     def env_model(self, i: int):
