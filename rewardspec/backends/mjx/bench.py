@@ -12,7 +12,7 @@ Loops, all on the same model, batch and start state:
 * ``stateful``: ``backend.step`` + ``backend.state()`` + jitted reward (what the torch trainer calls);
 * ``reset_numpy`` / ``reset_jax``: ``backend.reset`` of 2 % of the envs with each sampler.
 
-Prints one JSON line per (terrain, iterations, batch) and a table (best of ``--repeats``).
+Prints one JSON line per (terrain, solver iterations, batch) and a table (best of ``--repeats``).
 The repo-wide comparison of all backends is ``bench/backends.py``.
 """
 
@@ -38,7 +38,7 @@ def _timed(fn, sync, steps: int, repeats: int) -> float:
     return best
 
 
-def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=None) -> dict:
+def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=None, ls_iterations=None) -> dict:
     """Env steps/s of each loop at ``batch`` envs, and the reset latencies (ms)."""
     import jax
     import jax.numpy as jnp
@@ -49,7 +49,7 @@ def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=
     from rewardspec.backends.mjx import make
 
     t0 = time.perf_counter()
-    b = make(spec, batch, seed=0, device=device, solver_iterations=iterations, ls_iterations=None)
+    b = make(spec, batch, seed=0, device=device, solver_iterations=iterations, ls_iterations=ls_iterations)
     compiled = rewardspec.compile(spec, target="jax")
     cmd = {k: jnp.full((batch,), 0.5 * sum(c.range), jnp.float32) for k, c in spec.commands.items()}
     actions = jax.device_put(jnp.zeros((batch, 12), jnp.float32), b.device)
@@ -83,7 +83,8 @@ def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=
         jax.block_until_ready((hold, b.env_state))
 
     ids = np.arange(0, batch, 50)
-    out = {"batch": batch, "terrain": spec.terrain.type, "solver_iterations": iterations or "default"}
+    opt = b.mj_model.opt
+    out = {"batch": batch, "terrain": spec.terrain.type, "solver": f"{opt.iterations}/{opt.ls_iterations}"}
     for name, fn in (("raw", run_raw), ("step", run_step), ("fused", run_fused), ("stateful", run_stateful)):
         out[f"{name}_steps_per_s"] = round(batch / _timed(fn, sync, steps, repeats), 1)
     for sampler in ("numpy", "jax"):
@@ -102,7 +103,7 @@ def main(argv=None) -> int:
     p.add_argument("--spec", default="specs/plain.yaml")
     p.add_argument("--batch", default="1024,4096,8192", help="comma-separated env counts")
     p.add_argument("--terrain", default="plane", help="comma-separated: plane, pit_stairs")
-    p.add_argument("--iterations", default="default", help="comma-separated solver iterations ('default' = 100)")
+    p.add_argument("--solver", default="default", help="comma-separated ITER/LS_ITER pairs ('default' = 100/50)")
     p.add_argument("--steps", type=int, default=50)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--device", default=None)
@@ -114,12 +115,13 @@ def main(argv=None) -> int:
     rows = []
     for terrain in args.terrain.split(","):
         spec = dataclasses.replace(base, terrain=dataclasses.replace(base.terrain, type=terrain))
-        for it in args.iterations.split(","):
+        for solver in args.solver.split(","):
+            it, ls = (None, None) if solver == "default" else (int(v) for v in solver.split("/"))
             for batch in (int(x) for x in args.batch.split(",")):
-                row = measure(spec, batch, args.steps, args.repeats, args.device, None if it == "default" else int(it))
+                row = measure(spec, batch, args.steps, args.repeats, args.device, it, ls)
                 print(json.dumps({"bench": "mjx", **row}), flush=True)
                 rows.append(row)
-    cols = ("terrain", "solver_iterations", "batch", "raw_steps_per_s", "step_steps_per_s", "fused_steps_per_s",
+    cols = ("terrain", "solver", "batch", "raw_steps_per_s", "step_steps_per_s", "fused_steps_per_s",
             "stateful_steps_per_s", "fused_over_raw", "reset_numpy_ms", "reset_jax_ms")
     print(" | ".join(cols))
     for r in rows:
