@@ -102,9 +102,11 @@ _FIELDS: tuple[Field, ...] = (
     Field("torques", (12,), "joint", "joint", "N*m", "PD torques applied in the last physics step, after clipping."),
     Field("actions", (12,), "joint", "joint", "1", "Policy actions of this step (scaled by control.action_scale)."),
     Field("last_actions", (12,), "joint", "joint", "1", "Policy actions of the previous step."),
-    Field("foot_contact", (4,), "leg", "-", "bool as 0/1", "1 where the foot touches the ground (normal force > 1 N)."),
+    Field("foot_contact", (4,), "leg", "-", "bool as 0/1",
+          "1 where the foot sphere is within 0.5 mm of the terrain under it (geometric, every backend)."),
     Field("foot_height", (4,), "leg", "world", "m", "Foot sphere centre height above the terrain under it."),
-    Field("undesired_contacts", (), "scalar", "-", "count", "Number of thigh, calf and trunk bodies touching the ground."),
+    Field("undesired_contacts", (), "scalar", "-", "count",
+          "Thigh, calf and trunk bodies with a probe point at the terrain (geometric, see backends._common)."),
     Field("terrain_level", (), "scalar", "-", "level", "Curriculum level of the env (0 on a plane)."),
     Field("height_interval", (), "scalar", "world", "m", "Height difference between two successive terrain levels."),
 )
