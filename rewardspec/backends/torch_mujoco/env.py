@@ -103,6 +103,8 @@ class TorchMujocoBackend:
         self._control, self._terrain, self._rand = spec.control, spec.terrain, spec.randomization
 
         m = a1.build_model(spec.control, spec.terrain)
+        if m.opt.integrator != mujoco.mjtIntegrator.mjINT_EULER:  # implicit ones would damp the PD's kd term
+            raise BackendError("torch_mujoco: the A1 model must use the Euler integrator (explicit PD law)")
         self._model = m
         self._qi, self._vi, self._ai = (_slice(a1.qpos_indices(m)), _slice(a1.qvel_indices(m)),
                                         _slice(a1.actuator_indices(m)))
