@@ -275,3 +275,21 @@ def test_bad_input_is_a_one_line_backend_error(env):
         make("torch_mujoco", make_spec(control=Control(kp=0.0)), 2)
     with pytest.raises(BackendError, match="init.joints is missing"):
         make("torch_mujoco", make_spec(init=Init(joints={})), 2)
+
+
+def test_threaded_rollout_equals_the_caller_thread(monkeypatch):
+    spec = make_spec()
+    runs = []
+    for threads in ("0", "2"):
+        monkeypatch.setenv("REWARDSPEC_MUJOCO_THREADS", threads)
+        env = make("torch_mujoco", spec, 6, seed=7)
+        assert env._nthread == int(threads)
+        rng = np.random.default_rng(0)
+        for _ in range(10):
+            env.step(rng.uniform(-1, 1, (6, 12)))
+        runs.append(env.qpos())
+        env.close()
+    np.testing.assert_array_equal(runs[0], runs[1])
+    monkeypatch.setenv("REWARDSPEC_MUJOCO_THREADS", "many")
+    with pytest.raises(BackendError, match="REWARDSPEC_MUJOCO_THREADS must be a non-negative integer"):
+        make("torch_mujoco", spec, 2)
