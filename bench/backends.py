@@ -33,7 +33,7 @@ import time
 import numpy as np
 
 DEFAULT_BATCH = {"pybullet": (1, 16, 64), "torch_mujoco": (1, 16, 64, 256), "mjx": (16, 64)}
-QUICK_BATCH = {"pybullet": (1, 16, 64), "torch_mujoco": (1, 16, 64), "mjx": (16, 64)}
+QUICK_BATCH = {"pybullet": (1, 16, 64), "torch_mujoco": (1, 16, 64), "mjx": (16,)}
 
 
 def _commit() -> str:
@@ -187,14 +187,21 @@ def env_loop(backend, compiled, name: str):
     return step, lambda: None
 
 
+CLOCKS = {"wall": time.perf_counter, "process": time.process_time}
+"""``wall`` (default; the GPU's figures) or ``process``: CPU seconds of this process, which keep other
+jobs on a shared machine out of CPU measurements (all threads counted, so threaded MuJoCo stays fair)."""
+_clock = [time.perf_counter]
+
+
 def timed(step, sync, steps: int) -> float:
     """Seconds for ``steps`` calls of ``step`` (after ``sync`` has drained any async work)."""
+    clock = _clock[0]
     sync()
-    t0 = time.perf_counter()
+    t0 = clock()
     for _ in range(steps):
         step()
     sync()
-    return time.perf_counter() - t0
+    return clock() - t0
 
 
 def measure(name: str, spec, batch: int, steps: int, repeats: int, device=None) -> dict:
@@ -269,6 +276,7 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=3, help="raw/env alternations, best counts (default 3)")
     p.add_argument("--device", help="device for the backend (mjx: e.g. cuda; default: the framework's)")
     p.add_argument("--quick", action="store_true", help="small batches and few steps (CPU, CI)")
+    p.add_argument("--clock", choices=tuple(CLOCKS), default="wall", help="wall (default) or process CPU time")
     p.add_argument("--json", metavar="FILE", help="also write all measurements to FILE")
     args = p.parse_args(argv)
     import rewardspec
@@ -291,9 +299,11 @@ def main(argv=None) -> int:
         print(f"error: --batch sizes must be >= 1, got {args.batch}", file=sys.stderr)
         return 2
     steps = args.steps or (30 if args.quick else 100)
+    _clock[0] = CLOCKS[args.clock]
     spec = rewardspec.load(args.spec)
     rows = []
     meta = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "commit": _commit(), "spec": args.spec}
+    meta["clock"] = args.clock
     for name in names:
         for batch in batches or (QUICK_BATCH if args.quick else DEFAULT_BATCH)[name]:
             row = {**measure(name, spec, batch, steps, args.repeats, args.device), **meta}

@@ -144,8 +144,10 @@ class PyBulletBackend:
         p = self.worlds[0].p
         torque_mode = p.TORQUE_CONTROL
         q, qd = self._q, self._qd
+        kp, kd = _common.pd_gains(ctrl, self._factors)  # == _common.pd_torques, hoisted out of the loop
+        target = _common.pd_targets(np, a, self._q0, ctrl)
         for _ in range(int(ctrl.decimation)):
-            tau = _common.pd_torques(np, a, q, qd, self._q0, ctrl, self._factors)
+            tau = np.clip(kp * (target - q) - kd * qd, -ctrl.torque_limit, ctrl.torque_limit)
             forces = tau.tolist()  # python floats: PyBullet reads them ~2x faster than numpy rows
             for i, w in enumerate(self.worlds):
                 p.setJointMotorControlArray(w.robot, w.joints, torque_mode, forces=forces[i], physicsClientId=w.cid)
