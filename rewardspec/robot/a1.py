@@ -17,6 +17,13 @@ Collisions (``contacts=``):
 Robot geoms never collide with each other.  Ground friction lives on the foot
 geoms (``priority=1``, terrain friction 0), so one per-env number sets it in
 MuJoCo and MJX alike.
+
+Physics options: ``timestep = control.sim_dt``, MuJoCo's default Euler
+integrator and solver, and ``mjDSBL_AUTORESET`` so a diverging state stays
+NaN (as in MJX) for the backend to count and reset.  Joint limits are the
+URDF's; note the report's bipedal pose puts the hind calves at -0.8 rad, past
+the URDF's upper calf limit (-0.916 rad): the limit constraint pushes them
+back within the first physics steps.
 """
 
 from __future__ import annotations
