@@ -58,6 +58,7 @@ def test_ppo_update_raises_the_advantage_weighted_likelihood():
     torch.manual_seed(0)
     cfg = TrainConfig()
     cfg.ppo.num_steps_per_env, cfg.ppo.schedule = 8, "fixed"
+    cfg.model.actor_hidden = cfg.model.critic_hidden = cfg.model.encoder_hidden = (32,)
     model = ActorCritic(5, 3, 2, cfg.model)
     ppo = PPO(model, cfg.ppo, 16, 5, 3, 2, "cpu")
     obs, fac = torch.randn(16, 5), torch.randn(16, 3)
