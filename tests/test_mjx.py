@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -286,6 +288,40 @@ def test_nonfinite_state_is_reset_and_counted(backend):
     backend.set_dof_state(np.asarray(backend.state()["dof_pos"]), np.full((N, 12), 5e3))
     backend.step(np.zeros((N, 12), np.float32))
     assert backend.num_nonfinite_resets == count + 1 + N
+
+
+def test_nan_actions_never_reach_the_physics(backend):
+    backend.reset()
+    count = backend.num_nonfinite_resets
+    a = np.zeros((N, 12), np.float32)
+    a[1, 3], a[2, :] = np.nan, np.inf
+    backend.step(a)
+    s = np_state(backend)
+    assert backend.num_nonfinite_resets == count
+    assert all(np.isfinite(v).all() for v in s.values())
+    np.testing.assert_array_equal(s["actions"][1:3], 0.0)
+
+
+def test_random_pushes_set_the_trunk_xy_velocity_on_schedule(backend):
+    """push_interval_s = 2 policy steps: the step that starts at step_count 2 is kicked, step_count 1 is not."""
+    from rewardspec.backends.mjx.core import MjxCore
+
+    rand = dataclasses.replace(RANDOM, push_interval_s=2 * backend.spec.control.dt, push_vel=1.0)
+    spec = dataclasses.replace(backend.spec, randomization=rand)
+    core = MjxCore(spec, backend.mj_model, backend.core.mx, backend.layout)
+    assert core.push_every == 2
+    push_step = jax.jit(core.step)
+    backend.reset()
+    a = jnp.zeros((N, 12), jnp.float32)
+    st = backend.env_state
+    for count in (1, 2):
+        st = st._replace(step_count=jnp.full((N,), count, jnp.int32))
+        pushed, plain = push_step(st, a), backend.jit_step(st, a)
+        dv = np.abs(np.asarray(pushed.data.qvel) - np.asarray(plain.data.qvel)).max()
+        assert (dv == 0.0) if count == 1 else (dv > 1e-2), (count, dv)
+    v0 = np.asarray(st.data.qvel[:, :2])
+    vxy = np.asarray(pushed.data.qvel[:, :2])  # after the kicked step: U(+-1) plus 0.02 s of dynamics
+    assert np.abs(vxy).max() < 1.0 + 0.3 and not np.allclose(vxy, v0, atol=1e-2)
 
 
 # ---------------------------------------------------------------------------- hand-over, pure API, errors

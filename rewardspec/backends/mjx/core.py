@@ -137,8 +137,16 @@ class MjxCore:
         from mujoco import mjx
 
         lay, ctrl = self.layout, self.control
-        a = jnp.clip(jnp.asarray(actions, jnp.float32), -ctrl.clip_actions, ctrl.clip_actions)
+        a = jnp.nan_to_num(jnp.asarray(actions, jnp.float32), nan=0.0, posinf=0.0, neginf=0.0)  # never into physics
+        a = jnp.clip(a, -ctrl.clip_actions, ctrl.clip_actions)
         m = mjx_model.randomized_model(self.mx, lay, state.env_factors)
+        data, rng = state.data, state.rng
+        if self.push_every:  # legged_gym push: every push_interval_s, trunk world xy velocity := U(+-push_vel)
+            rng, k = jax.random.split(rng)
+            kick = jax.random.uniform(k, (2,), minval=-1.0, maxval=1.0) * self.spec.randomization.push_vel
+            due = (state.step_count > 0) & (state.step_count % self.push_every == 0)
+            v = data.qvel[lay.root_v : lay.root_v + 2]
+            data = data.replace(qvel=data.qvel.at[lay.root_v : lay.root_v + 2].set(jnp.where(due, kick, v)))
         batch = _add_batch((a, self.default_dof_pos, state.env_factors))
 
         def physics(d, _):
@@ -147,17 +155,9 @@ class MjxCore:
             d = d.replace(ctrl=jnp.zeros(lay.nu, jnp.float32).at[lay.act_idx].set(tau))
             return mjx.step(m, d), tau
 
-        data, taus = jax.lax.scan(physics, state.data, None, length=int(ctrl.decimation))
-        count = state.step_count + 1
-        rng = state.rng
-        if self.push_every:  # random push: the trunk's horizontal velocity set to U(-push_vel, push_vel)
-            rng, k = jax.random.split(rng)
-            kick = jax.random.uniform(k, (2,), minval=-1.0, maxval=1.0) * self.spec.randomization.push_vel
-            v = data.qvel[lay.root_v : lay.root_v + 2]
-            data = data.replace(qvel=data.qvel.at[lay.root_v : lay.root_v + 2].set(
-                jnp.where(count % self.push_every == 0, kick, v)))
+        data, taus = jax.lax.scan(physics, data, None, length=int(ctrl.decimation))
         return state._replace(
-            data=data, actions=a, last_actions=state.actions, torques=taus[-1], rng=rng, step_count=count
+            data=data, actions=a, last_actions=state.actions, torques=taus[-1], rng=rng, step_count=state.step_count + 1
         )
 
     def observe_one(self, state: MjxEnvState) -> dict:
