@@ -81,6 +81,11 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
             if ckpt["kind"] != cfg.phase:
                 raise RMAError(f"--resume {resume}: holds a {ckpt['kind']} checkpoint, config says {cfg.phase}")
         start = int(ckpt["iteration"]) if ckpt else 0
+        teacher = None
+        if cfg.phase == "student":
+            teacher = ckpt if ckpt else checkpoint.load(cfg.teacher)
+            inherited = from_dict(teacher["config"])
+            cfg.model, cfg.env = inherited.model, inherited.env  # the base policy's networks and observations
         seed = cfg.seed + 10007 * dist.rank + start  # each rank (and each resumed segment) its own stream
         torch.manual_seed(seed)
         env = make_env(cfg.backend, spec, compiled, cfg.num_envs, seed, device, cfg.env)
@@ -93,7 +98,6 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
         else:
             from rma.student import StudentRunner
 
-            teacher = ckpt if ckpt else checkpoint.load(cfg.teacher)
             runner = StudentRunner(cfg, env, dist, logger, t_start, teacher, cfg.teacher)
         if ckpt:
             runner.restore(ckpt)

@@ -14,6 +14,8 @@ import yaml
 
 from rma import checkpoint
 from rma.cli import main
+from rma.evaluate import evaluate
+from rma.models import StudentPolicy
 from rma.train import train
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -91,8 +93,15 @@ def test_student_lowers_the_latent_error(spec_path, teacher, tmp_path):
     train(flags(spec_path, run, num_envs=16, iterations=6, phase="student", teacher=ckpt), [], quiet=True)
     mse = [float(r["latent_mse"]) for r in rows(run)]
     assert mse[-1] < 0.7 * mse[0] and mse[-1] < min(mse[:3]), mse
-    student = checkpoint.load(os.path.join(run, "checkpoints", "latest.pt"))
+    path = os.path.join(run, "checkpoints", "latest.pt")
+    student = checkpoint.load(path)
     assert student["kind"] == "student" and student["adaptation"] and student["iteration"] == 6
+    # deployable without env factors: observation history in, actions out
+    model, obs_norm, _, phi = checkpoint.build_policy(student, "cpu")
+    policy = StudentPolicy(obs_norm, phi, model)
+    assert policy(torch.zeros(3, 50, student["obs_dim"])).shape == (3, 12)
+    result = evaluate(path, "torch_mujoco", spec_path, num_envs=2, seconds=0.2)
+    assert result["kind"] == "student" and result["num_envs"] == 2
 
 
 def test_resume_continues_iterations_optimizer_and_normalizer(spec_path, teacher):
