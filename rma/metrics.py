@@ -4,7 +4,8 @@ Definitions (the same in training logs and ``rma eval``):
 
 * ``fall_rate``: episodes that ended by a spec termination (not a time-out)
   divided by episodes counted.  During training, episodes counted = episodes
-  ended; in eval (``include_running=True``) the episodes still running when
+  ended; in eval (``running=`` the number of envs whose episode has begun,
+  i.e. not re-spawned on the very last step) the episodes still running when
   the window closes count too (they did not fall), so it is a fall probability.
 * ``forward_speed``: mean body-frame velocity along ``env.forward_axis`` (body
   z in the bipedal stance) over every env step.
@@ -60,14 +61,14 @@ class EpisodeStats:
         self.ep_length += (ep_length * d).sum()
         self.ep_terms += (ep_terms * d[:, None]).sum(0)
 
-    def read(self, dt: float, has_command: bool, include_running: bool = False) -> dict:
+    def read(self, dt: float, has_command: bool, running: int = 0) -> dict:
         """All metrics as Python numbers (one device-to-host transfer)."""
         packed = torch.cat([torch.stack([self.ended, self.falls, self.time_outs, self.ep_reward, self.ep_length,
                                          self.steps, self.speed, self.track,
                                          self.window_level.max(), self.window_level.mean(),
                                          self.window_climb.mean()]), self.ep_terms]).tolist()
         ended, falls, time_outs, ep_reward, ep_length, steps, speed, track, lmax, lmean, climb = packed[:11]
-        counted = ended + (self.num_envs if include_running else 0)
+        counted = ended + running
         per_ep = max(ended, 1.0)
         return {
             "episodes": int(ended),

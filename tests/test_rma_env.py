@@ -78,9 +78,11 @@ def test_a_robot_placed_fallen_counts_as_a_fall(stand_env):
     step = env.step(torch.zeros(4, 12))
     assert step.dones.tolist() == [True, False, False, False] and not step.time_outs.any()
     assert env.episode_length[0] == 0  # re-spawned
-    m = env.stats.read(env.dt, True, include_running=True)
+    running = int((env.episode_length > 0).sum())  # as rma eval counts them: env 0 was just re-spawned
+    assert running == 3
+    m = env.stats.read(env.dt, True, running=running)
     assert m["episodes"] == 1 and m["falls"] == 1 and m["time_outs"] == 0
-    assert m["fall_rate"] == pytest.approx(1 / 5)  # 1 fallen episode out of 1 ended + 4 running
+    assert m["fall_rate"] == pytest.approx(1 / 4)  # 1 fallen episode out of 1 ended + 3 running
     assert env.stats.read(env.dt, True)["fall_rate"] == 1.0  # training view: falls / episodes ended
 
 
@@ -93,6 +95,7 @@ def test_time_outs_are_not_falls(tmp_path):
     assert steps[4].dones.all() and steps[4].time_outs.all()
     m = env.stats.read(env.dt, True)
     assert m["episodes"] == 3 and m["falls"] == 0 and m["fall_rate"] == 0.0
+    assert int((env.episode_length > 0).sum()) == 0  # all re-spawned on the last step: none still running
     assert m["episode_length_s"] == pytest.approx(0.1)
     # per-term episode sums are the sums of term * dt over the episode
     assert m["reward_terms"]["upright"] == pytest.approx(m["episode_reward"] - m["reward_terms"]["still"], rel=1e-4)
@@ -119,7 +122,7 @@ def test_episode_stats_definitions():
                       torch.tensor([0.15, 0.15]))
     stats.record_episodes(torch.tensor([True, False]), torch.tensor([True, False]), torch.tensor([False, False]),
                           torch.tensor([2.0, 9.0]), torch.tensor([10.0, 3.0]), torch.tensor([[1.5], [7.0]]))
-    m = stats.read(dt=0.02, has_command=True, include_running=True)
+    m = stats.read(dt=0.02, has_command=True, running=2)
     assert m["forward_speed"] == pytest.approx(2.0) and m["tracking_error"] == pytest.approx(0.5)
     assert m["max_terrain_level"] == 4.0 and m["mean_terrain_level"] == 3.0  # per-env highest: 2 and 4
     assert m["total_climb_height"] == pytest.approx(0.45)  # mean of 2*0.15 and 4*0.15
