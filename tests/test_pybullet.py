@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from rewardspec import state as schema
-from rewardspec.backends import make
+from rewardspec.backends import _common, make
 from rewardspec.backends.pybullet import frames
 from rewardspec.backends.pybullet.world import patch_trunk_inertial, strip_visuals
 from rewardspec.robot import a1, kinematics
@@ -205,6 +205,51 @@ def test_flight_dynamics_match_mujoco(mj_model):
     pos, quat, lin, _ = b._read_bases()
     np.testing.assert_allclose(pos[0], data.qpos[0:3], atol=1e-4)  # base integrated at the CoM vs origin
     np.testing.assert_allclose(lin[0], data.qvel[0:3], atol=1e-4)
+    b.close()
+
+
+def test_engine_side_pd_is_the_explicit_law():
+    """PyBullet's pdControlPlugin path == rewardspec's explicit, clipped PD law, with per-env gains, torque
+    clipping and targets beyond the joint limits (the bipedal hind calves): two same-seed backends."""
+    from rewardspec.backends.pybullet import control
+
+    spec = make_spec(Terrain(), RANDOM)
+    engine, explicit = make("pybullet", spec, 2, seed=7), make("pybullet", spec, 2, seed=7)
+    np.testing.assert_array_equal(engine.env_factors.numpy(), explicit.env_factors.numpy())
+    rng = np.random.default_rng(5)
+    s = random_states(rng, 2)
+    s["pos"][:, 2] += 2.0  # in the air: no contacts, the torques alone move the joints
+    set_states(engine, s)
+    set_states(explicit, s)
+    actions = rng.uniform(-8.0, 8.0, (2, 12))  # large enough to hit the torque limit
+    engine.step(torch.as_tensor(actions))
+    ctrl = spec.control
+    kp, kd = _common.pd_gains(ctrl, explicit._factors)
+    target = _common.pd_targets(np, actions, np.array(spec.init.default_dof_pos), ctrl)
+    assert (target > explicit._joint_range[1]).any()  # some targets lie beyond the joint range
+    q, qd = s["q"].copy(), s["qd"].copy()
+    q_last, qd_last = control.step_explicit(explicit.worlds, q, qd, target, kp, kd, ctrl.torque_limit, ctrl.decimation)
+    tau = np.clip(kp * (target - q_last) - kd * qd_last, -ctrl.torque_limit, ctrl.torque_limit)
+    assert (np.abs(tau) == ctrl.torque_limit).any()  # the clip was exercised
+    np.testing.assert_allclose(engine._q, q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(engine._qd, qd, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(engine.state()["torques"].numpy(), tau, rtol=1e-6, atol=1e-5)
+    engine.close()
+    explicit.close()
+
+
+def test_zero_damping_takes_the_explicit_path():
+    """kd = 0 cannot use the engine path (its target-velocity offset divides by kd): still the exact law."""
+    spec = make_spec()
+    spec = Spec(**{**spec.__dict__, "control": Control(kd=0.0)})
+    b = make("pybullet", spec, 1, seed=0)
+    s = random_states(np.random.default_rng(6), 1)
+    s["pos"][:, 2] += 2.0
+    set_states(b, s)
+    b.step(torch.zeros(1, 12))
+    st = b.state()
+    assert torch.isfinite(st["dof_pos"]).all() and torch.isfinite(st["torques"]).all()
+    assert not torch.allclose(st["dof_pos"], torch.as_tensor(s["q"], dtype=torch.float32))
     b.close()
 
 

@@ -1,9 +1,11 @@
 """The batched PyBullet backend: ``num_envs`` independent :class:`~.world.World` clients.
 
-Per policy step and env: ``decimation`` times (PD torque from the last joint
-reading -> ``setJointMotorControlArray(TORQUE_CONTROL)`` -> ``stepSimulation``
--> ``getJointStates``), the PD law (:func:`rewardspec.backends._common.pd_torques`)
-evaluated for all envs at once in numpy.  ``state()`` reads each trunk once,
+Per policy step and env: one ``setJointMotorControlArray(PD_CONTROL)`` with the
+env's targets and effective gains, ``decimation`` x ``stepSimulation`` (PyBullet's
+``pdControlPlugin`` applies rewardspec's PD law,
+:func:`rewardspec.backends._common.pd_torques`, before each of them, see
+:mod:`.control`), and two ``getJointStates`` (before the last physics step, for
+``torques``, and after).  ``state()`` reads each trunk once,
 converts PyBullet's inertial-frame base to the trunk link frame (:mod:`.frames`)
 and derives every schema field with :func:`~rewardspec.backends._common.canonical_state`
 (geometric contacts, the same formulas as the MuJoCo backends), as float32
@@ -15,7 +17,6 @@ PyBullet's own foot positions and contact forces stay available for checks:
 
 from __future__ import annotations
 
-import operator
 import tempfile
 
 import numpy as np
@@ -23,11 +24,9 @@ import numpy as np
 from rewardspec import state as schema
 from rewardspec import terrain as terrain_geometry
 from rewardspec.backends import _common
-from rewardspec.backends.pybullet import frames
+from rewardspec.backends.pybullet import control, frames
 from rewardspec.backends.pybullet.world import World, strip_visuals
 from rewardspec.robot import a1
-
-_POS, _VEL = operator.itemgetter(0), operator.itemgetter(1)  # of a getJointStates entry
 
 
 class PyBulletBackend:
@@ -46,6 +45,8 @@ class PyBulletBackend:
         self.device = torch.device("cpu" if device is None else device)
         self._torch = torch
         self._q0 = a1.default_dof_pos(spec.init)
+        joints = [a1.urdf().joints[a1.MJ_JOINT[j]] for j in schema.JOINT_NAMES]
+        self._joint_range = np.array([j.lower for j in joints]), np.array([j.upper for j in joints])
         self._rng = np.random.default_rng(seed)
         self._tmpdir = tempfile.TemporaryDirectory(prefix="rewardspec_pybullet_")
         with open(a1.urdf_path()) as f:
@@ -137,25 +138,24 @@ class PyBulletBackend:
         self._last_actions[ids] = 0.0
 
     def step(self, actions) -> None:
-        """Apply ``actions`` (N, 12) as PD targets around the default pose for ``decimation`` physics steps."""
+        """Apply ``actions`` (N, 12) as PD targets around the default pose for ``decimation`` physics steps.
+
+        rewardspec's PD law runs inside PyBullet (:func:`.control.step_engine_pd`), or in numpy at
+        every physics step when some ``kd_eff`` is 0 (:func:`.control.step_explicit`); ``torques``
+        is the law on the state before the last physics step.
+        """
         ctrl = self.spec.control
         a = self._np(actions, (self.num_envs, schema.NUM_JOINTS), "actions")
         a = np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)  # a non-finite action never reaches physics
-        p = self.worlds[0].p
-        torque_mode = p.TORQUE_CONTROL
-        q, qd = self._q, self._qd
-        kp, kd = _common.pd_gains(ctrl, self._factors)  # == _common.pd_torques, hoisted out of the loop
+        kp, kd = _common.pd_gains(ctrl, self._factors)
         target = _common.pd_targets(np, a, self._q0, ctrl)
-        for _ in range(int(ctrl.decimation)):
-            tau = np.clip(kp * (target - q) - kd * qd, -ctrl.torque_limit, ctrl.torque_limit)
-            forces = tau.tolist()  # python floats: PyBullet reads them ~2x faster than numpy rows
-            for i, w in enumerate(self.worlds):
-                p.setJointMotorControlArray(w.robot, w.joints, torque_mode, forces=forces[i], physicsClientId=w.cid)
-                p.stepSimulation(physicsClientId=w.cid)
-                states = p.getJointStates(w.robot, w.joints, physicsClientId=w.cid)
-                q[i] = list(map(_POS, states))
-                qd[i] = list(map(_VEL, states))
-        self._torques = tau
+        dec, limit = int(ctrl.decimation), float(ctrl.torque_limit)
+        if (kd > 0.0).all():
+            lo, hi = self._joint_range
+            q_last, qd_last = control.step_engine_pd(self.worlds, self._q, self._qd, target, kp, kd, lo, hi, limit, dec)
+        else:
+            q_last, qd_last = control.step_explicit(self.worlds, self._q, self._qd, target, kp, kd, limit, dec)
+        self._torques = np.clip(kp * (target - q_last) - kd * qd_last, -limit, limit)
         self._last_actions = self._actions
         self._actions = np.clip(a, -ctrl.clip_actions, ctrl.clip_actions)
         self._invalidate()

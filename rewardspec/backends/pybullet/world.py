@@ -18,7 +18,9 @@ PyBullet quirks handled here:
 * URDF inertias are only honoured with ``URDF_USE_INERTIA_FROM_FILE``; links get
   PyBullet's default 0.04 linear/angular damping, set to 0 here (MuJoCo has none),
   and joint speeds are clamped to 100 rad/s unless ``maxJointVelocity`` is raised.
-* The default velocity motors are disabled; torques go in ``TORQUE_CONTROL``
+* The default velocity motors are disabled.  Each client loads PyBullet's
+  ``pdControlPlugin``: ``PD_CONTROL`` then applies the explicit law
+  ``clip(kp * (q* - q) + kd * (qd* - qd), +-force)`` before every physics step
   (not clipped to the URDF effort limits, so rewardspec's clip is the only one).
 * Contact friction is the *product* of the two bodies' ``lateralFriction``: the
   terrain gets 1.0 and the feet get the env's friction coefficient.
@@ -80,6 +82,9 @@ class World:
         self._tmp = os.path.join(tmpdir, f"a1_env{self.cid}.urdf")
         self._joint_names = tuple(joint_names)
         self._foot_links = tuple(foot_links)
+        self.pd_plugin = p.loadPlugin("pdControlPlugin", physicsClientId=self.cid)
+        if self.pd_plugin < 0:
+            raise RuntimeError("pybullet: could not load pdControlPlugin (needed for PD_CONTROL)")
         p.setGravity(0.0, 0.0, -gravity, physicsClientId=self.cid)
         p.setTimeStep(sim_dt, physicsClientId=self.cid)
         self.terrain = self._build_terrain(boxes)
