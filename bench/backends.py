@@ -7,14 +7,15 @@ One *env step* = one policy step of one env as the trainer sees it:
 ``backend.step(actions)`` (``decimation`` physics steps with rewardspec's PD law),
 ``backend.state()`` (every schema field) and the spec's compiled reward on it
 (torch target; jitted jax target for MJX).  The *raw* loop runs the same engine,
-model, batch and start state, replaying the torques the env loop applied
-(``decimation`` physics steps per policy step), with no rewardspec code at all:
+model, batch, start state and control (``decimation`` physics steps per policy
+step), with no rewardspec code at all:
 
-* pybullet: ``setJointMotorControlArray`` + ``stepSimulation`` per physics step on
-  every env's client (the backend's own clients);
-* torch_mujoco: ``mujoco.rollout`` over the batch (MuJoCo's C thread pool), one
-  ``MjData`` state per env, the backend's model(s) and thread count;
-* mjx: ``jax.jit(jax.vmap(decimation x mjx.step))`` on the backend's model and data.
+* pybullet: the env's ``PD_CONTROL`` command + ``decimation`` x ``stepSimulation``
+  on every env's client (the backend's own clients; PyBullet applies the PD law);
+* torch_mujoco: one ``mujoco.rollout`` over the batch (MuJoCo's C thread pool) with
+  the backend's models, whose affine actuators apply the PD law, and thread count;
+* mjx: ``jax.jit(jax.vmap(decimation x mjx.step))`` on the backend's model and
+  data, replaying the env loop's torques.
 
 Each measurement prints one JSON line (``{"bench": "backends", ...}``); a table
 follows.  Raw and env loops alternate ``--repeats`` times; the best of each counts.
@@ -45,54 +46,70 @@ def _commit() -> str:
 
 
 # ------------------------------------------------------------------ raw engine loops
-# Each takes the backend (for its engine objects) and the torques its env loop applied, (T, N, 12) in
-# canonical joint order, and replays them: the same physics, trajectory and contacts, no rewardspec code.
-# ``start()`` picks up the backend's current engine state; ``step()`` is one policy step.
+# The env loop sends zero actions, i.e. PD targets = the default pose.  Each raw loop drives the same
+# engine objects with the same control and no rewardspec code: where the backend lets the engine apply the
+# PD law (pybullet's PD_CONTROL, torch_mujoco's affine actuators) the raw loop issues that same command,
+# so both loops follow one trajectory; MJX (fixed-size physics, cost independent of the trajectory)
+# replays the torques the env loop applied.  ``start()`` picks up the backend's current engine state.
 
 
 def raw_pybullet(backend, torques):
-    """Per env and physics step ``setJointMotorControlArray(TORQUE_CONTROL)`` + ``stepSimulation``."""
-    p = backend.worlds[0].p
-    dec = int(backend.spec.control.decimation)
-    forces = torques.tolist()
-    t = [0]
+    """Per env: the env's ``PD_CONTROL`` command, then ``decimation`` x ``stepSimulation``."""
+    from rewardspec.backends import _common
+    from rewardspec.backends.pybullet import control
+    from rewardspec.robot import a1
+
+    ctrl, n = backend.spec.control, backend.num_envs
+    kp, kd = _common.pd_gains(ctrl, backend._factors)
+    target = _common.pd_targets(np, np.zeros((n, 12)), a1.default_dof_pos(backend.spec.init), ctrl)
+    q_star, qd_star = (x.tolist() for x in control.engine_command(target, kp, kd, *backend._joint_range))
+    kps, kds, limit = kp.tolist(), kd.tolist(), [float(ctrl.torque_limit)] * 12
+    p, dec = backend.worlds[0].p, int(ctrl.decimation)
 
     def step():
-        f = forces[t[0] % len(forces)]
         for i, w in enumerate(backend.worlds):
-            for _ in range(dec):  # PyBullet clears joint torques after every stepSimulation
-                p.setJointMotorControlArray(w.robot, w.joints, p.TORQUE_CONTROL, forces=f[i], physicsClientId=w.cid)
+            p.setJointMotorControlArray(
+                w.robot,
+                w.joints,
+                p.PD_CONTROL,
+                targetPositions=q_star[i],
+                targetVelocities=qd_star[i],
+                forces=limit,
+                positionGains=kps[i],
+                velocityGains=kds[i],
+                physicsClientId=w.cid,
+            )
+            for _ in range(dec):
                 p.stepSimulation(physicsClientId=w.cid)
-        t[0] += 1
 
-    return (lambda: t.__setitem__(0, 0)), step, lambda: None
+    return (lambda: None), step, lambda: None
 
 
 def raw_torch_mujoco(backend, torques):
-    """``mujoco.rollout`` of ``decimation`` steps over the batch with the backend's models and thread count."""
-    import mujoco
-    from mujoco import rollout
-
+    """One ``mujoco.rollout`` of ``decimation`` steps over the batch: the backend's models (affine PD
+    actuators), thread pool and PD targets as ``ctrl``."""
+    from rewardspec.backends import _common
     from rewardspec.robot import a1
 
-    n, dec = backend.num_envs, int(backend.spec.control.decimation)
-    models = backend._step_models  # one MjModel per env (shared when nothing is randomised)
-    datas = [mujoco.MjData(models[0]) for _ in range(max(backend._nthread, 1))]
-    runner = rollout.Rollout(nthread=backend._nthread)
-    ctrl = np.zeros((len(torques), n, dec, models[0].nu))
-    ctrl[..., a1.actuator_indices(models[0])] = torques[:, :, None, :]
-    cur = {"t": 0, "state": None, "out": None}
+    for attr in ("_step_models", "_datas", "_rollout", "_state", "_ai"):
+        if not hasattr(backend, attr):
+            raise RuntimeError(f"bench: torch_mujoco backend has no {attr}; update raw_torch_mujoco")
+    n, ctrl = backend.num_envs, backend.spec.control
+    dec, nu = int(ctrl.decimation), backend._step_models[0].nu
+    target = _common.pd_targets(np, np.zeros((n, 12)), a1.default_dof_pos(backend.spec.init), ctrl)
+    u = np.zeros((n, dec, nu))
+    u[:, :, backend._ai] = target[:, None, :]
+    cur = {}
 
     def start():
-        cur["t"], cur["state"] = 0, backend._state.copy()
+        cur["state"] = backend._state.copy()
         cur["out"] = np.zeros((n, dec, cur["state"].shape[1]))
 
     def step():
-        runner.rollout(
-            models, datas, cur["state"], ctrl[cur["t"] % len(ctrl)], nstep=dec, state=cur["out"], skip_checks=True
+        backend._rollout.rollout(
+            backend._step_models, backend._datas, cur["state"], u, nstep=dec, state=cur["out"], skip_checks=True
         )
         cur["state"][:] = cur["out"][:, -1]
-        cur["t"] += 1
 
     return start, step, lambda: None
 
