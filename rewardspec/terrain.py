@@ -24,7 +24,7 @@ TERRAIN_TYPES = ("plane", "pit_stairs")
 PLATFORM_WIDTH = 30.0
 """m, width of the flat top platform around the last stair ring."""
 
-SPAWN_TREAD_MARGIN = 0.25
+SPAWN_TREAD_MARGIN = 0.35
 """Spawn points avoid this fraction of the tread at each edge (and of the pit floor's half-size)."""
 
 

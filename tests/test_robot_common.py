@@ -59,16 +59,29 @@ def test_env_factors_are_in_range_and_seeded():
     assert not C.randomization_is_trivial(Randomization(payload=(0.0, 1.0)))
 
 
-def test_init_states_on_the_pit_spawn_on_their_ring_with_random_yaw():
+def _feet_world(s):
+    from rewardspec.robot import kinematics
+
+    return kinematics.to_world(np, s.pos, s.quat, kinematics.foot_positions_local(np, s.dof_pos))  # (n, 4, 3)
+
+
+def test_init_states_on_the_pit_put_the_feet_on_their_ring_with_random_yaw():
+    from rewardspec import terrain as T
+
     init = Init(base_quat_wxyz=BIPEDAL_QUAT, joints=BIPEDAL, dof_pos_noise=0.1, base_vel_noise=0.2)
     rng = np.random.default_rng(0)
     levels = C.sample_spawn_levels(rng, PIT, 500)
     assert set(levels) == set(range(5))
     s = C.sample_init_state(rng, init, PIT, levels)
-    from rewardspec import terrain as T
-
-    np.testing.assert_array_equal(T.level_at(np, s.pos[:, 0], s.pos[:, 1], PIT), levels)
-    np.testing.assert_allclose(s.pos[:, 2], a1.standing_height(init) + 0.15 * levels)
+    nominal = s._replace(dof_pos=np.broadcast_to(a1.default_dof_pos(init), s.dof_pos.shape))
+    feet = _feet_world(nominal)  # placement uses the noise-free pose
+    clearance = feet[..., 2] - T.height_at(np, feet[..., 0], feet[..., 1], PIT) - a1.FOOT_RADIUS
+    np.testing.assert_allclose(clearance.min(axis=1), a1.STAND_CLEARANCE, atol=1e-9)  # none inside, one resting
+    hind = feet[:, 2:]  # the stance feet stand on the spawn tread, clear of its edges
+    np.testing.assert_array_equal(T.level_at(np, hind[..., 0], hind[..., 1], PIT), np.stack([levels] * 2, axis=1))
+    np.testing.assert_allclose(clearance[:, 2:], a1.STAND_CLEARANCE, atol=1e-9)
+    np.testing.assert_array_equal(T.level_at(np, s.pos[:, 0], s.pos[:, 1], PIT), levels)  # the trunk too
+    np.testing.assert_allclose(s.pos[:, 2], a1.standing_height(init) + 0.15 * levels, atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(s.quat, axis=1), 1.0)
     body_x = C.quat_rotate(np, s.quat, np.tile([1.0, 0.0, 0.0], (500, 1)))
     np.testing.assert_allclose(body_x[:, 2], 1.0, atol=1e-9)  # nose up whatever the yaw
@@ -79,11 +92,25 @@ def test_init_states_on_the_pit_spawn_on_their_ring_with_random_yaw():
     assert np.abs(s.lin_vel).max() <= 0.2 and np.abs(s.ang_vel).max() <= 0.2 and not s.dof_vel.any()
 
 
+def test_spawn_pose_is_the_same_for_numpy_torch_and_jax():
+    init = Init(base_quat_wxyz=BIPEDAL_QUAT, joints=BIPEDAL)
+    s = C.sample_init_state(np.random.default_rng(1), init, PIT, np.arange(8) % 5)
+    spot = np.random.default_rng(2).uniform(-3, 3, (8, 2))
+    ref = C.spawn_pose(np, spot, s.quat, init, PIT)
+    for xp, conv in ((torch, torch.from_numpy), (jnp, jnp.asarray)):
+        got = C.spawn_pose(xp, conv(spot.astype(np.float32)), conv(s.quat.astype(np.float32)), init, PIT)
+        np.testing.assert_allclose(np.asarray(got), ref, atol=1e-5)
+    one = C.spawn_pose(np, spot[0], s.quat[0], init, PIT)  # unbatched (one env, as in vmap)
+    np.testing.assert_allclose(one, ref[0])
+
+
 def test_init_states_on_a_plane_use_base_pos_and_noise():
     init = Init(base_pos=(0.5, -0.2, None), joints=QUADRUPED, base_pos_noise=0.1, base_yaw_noise=0.3)
     s = C.sample_init_state(np.random.default_rng(1), init, Terrain(), np.zeros(300, dtype=np.int64))
     assert np.abs(s.pos[:, 0] - 0.5).max() <= 0.1 and np.abs(s.pos[:, 1] + 0.2).max() <= 0.1
-    np.testing.assert_allclose(s.pos[:, 2], a1.standing_height(init))
+    np.testing.assert_allclose(s.pos[:, 2], a1.standing_height(init))  # no joint noise: the FK standing height
+    given = C.sample_init_state(np.random.default_rng(1), Init(base_pos=(0.0, 0.0, 0.8), joints=QUADRUPED), PIT, [2])
+    np.testing.assert_allclose(given.pos[0, 2], 0.8 + 2 * 0.15)
     yaw = 2 * np.arctan2(s.quat[:, 3], s.quat[:, 0])
     assert np.abs(yaw).max() <= 0.3 + 1e-12 and np.abs(yaw).max() > 0.25
     assert not s.lin_vel.any()

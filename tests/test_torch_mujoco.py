@@ -67,9 +67,9 @@ def test_reset_spawns_on_the_requested_ring_at_the_fk_height(env):
     env.reset()
     st = env.state()
     np.testing.assert_array_equal(st["terrain_level"].numpy(), np.arange(8))
-    z = a1.standing_height(env.spec.init)
-    np.testing.assert_allclose(st["base_height"].numpy(), z, atol=1e-5)
-    np.testing.assert_allclose(st["foot_height"].numpy().min(axis=1), a1.FOOT_RADIUS + a1.STAND_CLEARANCE, atol=0.02)
+    np.testing.assert_allclose(st["base_height"].numpy(), a1.standing_height(env.spec.init), atol=1e-5)
+    hind = st["foot_height"].numpy()[:, 2:]  # the stance feet stand on the spawn tread (joint noise 0.05 rad)
+    assert (hind > a1.FOOT_RADIUS - 0.01).all() and (hind < a1.FOOT_RADIUS + 0.04).all()
     np.testing.assert_allclose(st["projected_gravity"][:, 0].numpy(), -1.0, atol=1e-5)  # nose up
     assert not st["actions"].any() and not st["torques"].any()
     env.spawn_level = torch.full((8,), 99)  # clipped to the top level

@@ -24,7 +24,15 @@ import numpy as np
 
 from rewardspec import terrain as terrain_geometry
 from rewardspec.robot import a1
-from rewardspec.robot.kinematics import const, leg_points_local, quat_rotate, quat_rotate_inverse, quat_to_mat, to_world
+from rewardspec.robot.kinematics import (
+    const,
+    foot_positions_local,
+    leg_points_local,
+    quat_rotate,
+    quat_rotate_inverse,
+    quat_to_mat,
+    to_world,
+)
 from rewardspec.state import ENV_FACTOR_NAMES, JOINT_NAMES, NUM_ENV_FACTORS
 
 FRICTION = ENV_FACTOR_NAMES.index("friction")
@@ -62,6 +70,7 @@ __all__ = [
     "sample_env_factors",
     "sample_init_state",
     "sample_spawn_levels",
+    "spawn_pose",
     "yaw_quat",
 ]
 
@@ -191,15 +200,94 @@ def yaw_quat(xp, yaw):
     return xp.stack([xp.cos(0.5 * yaw), zero, zero, xp.sin(0.5 * yaw)], axis=-1)
 
 
+STANCE_BAND = 0.02
+"""m, feet within this height of the lowest foot carry the robot at spawn."""
+
+SPAWN_FOOT_MARGIN = 0.03
+"""m, stance foot spheres keep this clearance from tread edges at spawn (room for joint noise)."""
+
+SPAWN_CORNER_MARGIN = 0.3
+"""m, ring spawns keep the trunk this far from the ring's corners (feet never wrap around one)."""
+
+SPAWN_TRUNK_MARGIN = 0.2
+"""Ring spawns keep the trunk this fraction of the tread width from its edges (a stable terrain_level)."""
+
+
+def _ring_pose(xp, spot_xy, rel, stance, terrain):
+    """Move a ring spawn radially so the trunk and every stance foot stand on the spot's tread.
+
+    The spot's side of the square ring gives the outward normal ``n``; the trunk's
+    radial coordinate keeps the spot's relative position across the feasible band
+    ``[a + max(m_t, r + e - min d), b - max(m_t, r + e + max d)]`` (``d``: stance
+    feet's radial offsets from the trunk, ``r`` foot radius, ``e``
+    :data:`SPAWN_FOOT_MARGIN`, ``m_t`` :data:`SPAWN_TRUNK_MARGIN` of the tread); its tangential coordinate is scaled
+    away from the corners.  An infeasible band (feet wider than the tread) takes its middle.
+    """
+    x, y = spot_xy[..., 0], spot_xy[..., 1]
+    ax, ay = xp.abs(x), xp.abs(y)
+    on_x = ax >= ay  # on the sides x = +-r, else y = +-r
+    r = xp.maximum(ax, ay)
+    level = terrain_geometry.level_at(xp, x, y, terrain)
+    w = terrain.step_width
+    a = 0.5 * terrain.pit_size + (level - 1.0) * w  # inner half-size of the ring
+    nx = xp.where(on_x, xp.sign(x), x * 0.0)  # outward normal of that side
+    ny = xp.where(on_x, y * 0.0, xp.sign(y))
+    d = rel[..., 0] * nx[..., None] + rel[..., 1] * ny[..., None]  # radial offsets of the feet
+    big = 1e3
+    d_max = xp.amax(xp.where(stance, d, d * 0.0 - big), axis=-1)
+    d_min = xp.amin(xp.where(stance, d, d * 0.0 + big), axis=-1)
+    edge = a1.FOOT_RADIUS + SPAWN_FOOT_MARGIN
+    lo = a + xp.clip(edge - d_min, SPAWN_TRUNK_MARGIN * w, None)
+    hi = a + w - xp.clip(edge + d_max, SPAWN_TRUNK_MARGIN * w, None)
+    m = terrain_geometry.SPAWN_TREAD_MARGIN
+    frac = xp.clip((r - a - m * w) / ((1.0 - 2.0 * m) * w), 0.0, 1.0)  # the spot's place across its tread
+    radial = xp.where(lo <= hi, lo + frac * (hi - lo), 0.5 * (lo + hi))
+    along = xp.where(on_x, y, x) * xp.clip(a - SPAWN_CORNER_MARGIN, 0.0, None) / r
+    new_x = xp.where(on_x, radial * nx, along)
+    new_y = xp.where(on_x, along, radial * ny)
+    return xp.stack([new_x, new_y], axis=-1)
+
+
+def spawn_pose(xp, spot_xy, quat, init, terrain):
+    """Trunk position ``(..., 3)`` for a spawn drawn at ``spot_xy`` ``(..., 2)`` with orientation ``quat`` ``(..., 4)``.
+
+    Placement uses the nominal pose (``init.joints``, no joint noise), like
+    :func:`rewardspec.robot.a1.standing_height`.  On a ring of ``pit_stairs`` the
+    trunk moves radially (and away from corners) so that it *and* the stance feet
+    (within :data:`STANCE_BAND` of the lowest) stand on the spot's tread, see
+    :func:`_ring_pose`; a trunk simply centred on the tread would put a foot
+    inside the next riser or over the lower step in about 20 % of bipedal spawns.
+    z (``init.base_pos`` z None): the trunk is raised until no foot is inside the
+    terrain, the highest-standing foot ``STAND_CLEARANCE`` above the surface under
+    it, which on one tread is the FK standing height above it.  With
+    ``init.base_pos`` z given: that z above the terrain under the trunk.
+    """
+    feet = foot_positions_local(xp, const(xp, quat, a1.default_dof_pos(init).tolist()))  # (4, 3), trunk frame
+    rel = quat_rotate(xp, quat[..., None, :], feet)  # (..., 4, 3) from the trunk, world axes
+    fz = rel[..., 2]
+    xy = spot_xy
+    if terrain.type == "pit_stairs":
+        stance = fz < xp.amin(fz, axis=-1)[..., None] + STANCE_BAND
+        ring = terrain_geometry.level_at(xp, spot_xy[..., 0], spot_xy[..., 1], terrain) > 0.5
+        xy = xp.where(ring[..., None], _ring_pose(xp, spot_xy, rel, stance, terrain), spot_xy)
+    if init.base_pos[2] is not None:
+        z = init.base_pos[2] + terrain_geometry.height_at(xp, xy[..., 0], xy[..., 1], terrain)
+    else:
+        feet_xy = xy[..., None, :] + rel[..., :2]
+        ground = terrain_geometry.height_at(xp, feet_xy[..., 0], feet_xy[..., 1], terrain)
+        z = xp.amax(ground - fz, axis=-1) + a1.FOOT_RADIUS + a1.STAND_CLEARANCE
+    return xp.concatenate([xy, z[..., None]], axis=-1)
+
+
 def sample_init_state(rng: np.random.Generator, init, terrain, spawn_level) -> InitState:
     """Reset states for envs spawning on rings ``spawn_level`` (``(n,)`` ints).
 
-    xy: on a plane ``init.base_pos`` xy; on ``pit_stairs`` a random point of the
-    ring's tread (:func:`rewardspec.terrain.spawn_xy`) plus ``init.base_pos`` xy;
-    then ``+- base_pos_noise``.  z: ``init.base_pos`` z or the FK standing height,
-    above the terrain there.  Orientation: ``init.base_quat_wxyz`` turned about
-    world z by ``+- base_yaw_noise`` (a uniform random yaw on ``pit_stairs``).
-    Velocities ``+- base_vel_noise`` per component; joints ``+- dof_pos_noise``.
+    Spot: on a plane ``init.base_pos`` xy; on ``pit_stairs`` a random point of
+    the ring's tread (:func:`rewardspec.terrain.spawn_xy`) plus ``init.base_pos``
+    xy; then ``+- base_pos_noise``.  Orientation: ``init.base_quat_wxyz`` turned
+    about world z by ``+- base_yaw_noise`` (a uniform random yaw on
+    ``pit_stairs``).  The trunk position follows from :func:`spawn_pose`.
+    Joints ``+- dof_pos_noise``; velocities ``+- base_vel_noise`` per component.
     """
     level = np.asarray(spawn_level, dtype=np.float64)
     n = level.shape[0]
@@ -211,14 +299,12 @@ def sample_init_state(rng: np.random.Generator, init, terrain, spawn_level) -> I
     else:
         yaw = rng.uniform(-1.0, 1.0, size=n) * init.base_yaw_noise
     xy = xy + np.asarray(init.base_pos[:2], dtype=np.float64) + rng.uniform(-1, 1, (n, 2)) * init.base_pos_noise
-    z = a1.initial_base_z(init) + terrain_geometry.height_at(np, xy[:, 0], xy[:, 1], terrain)
     base_q = np.broadcast_to(a1.normalized_quat(init.base_quat_wxyz), (n, 4))
     quat = quat_mul(np, yaw_quat(np, yaw), base_q)
     vel = rng.uniform(-1, 1, (n, 6)) * init.base_vel_noise
     dof = a1.default_dof_pos(init)[None] + rng.uniform(-1, 1, (n, len(JOINT_NAMES))) * init.dof_pos_noise
-    return InitState(
-        np.concatenate([xy, z[:, None]], axis=-1), quat, vel[:, :3], vel[:, 3:], dof, np.zeros_like(dof)
-    )
+    pos = spawn_pose(np, xy, quat, init, terrain)
+    return InitState(pos, quat, vel[:, :3], vel[:, 3:], dof, np.zeros_like(dof))
 
 
 # --------------------------------------------------------------------------- curriculum, faults

@@ -44,9 +44,9 @@ def sample_init_state(key, spec, spawn_level):
 
     Same rules as :func:`rewardspec.backends._common.sample_init_state`: a random
     point of the ring's tread on ``pit_stairs`` (with a uniform random yaw), the
-    spec's xy plus ``+-base_pos_noise``, the FK standing height above the terrain
-    there, ``+-base_yaw_noise`` on a plane, ``+-base_vel_noise`` per velocity
-    component, ``+-dof_pos_noise`` per joint.
+    spec's xy plus ``+-base_pos_noise``, the trunk placed by ``_common.spawn_pose``
+    (feet on the tread, none inside the terrain), ``+-base_yaw_noise`` on a plane,
+    ``+-base_vel_noise`` per velocity component, ``+-dof_pos_noise`` per joint.
     """
     import jax
     import jax.numpy as jnp
@@ -64,10 +64,10 @@ def sample_init_state(key, spec, spawn_level):
         yaw = jax.random.uniform(k_yaw, (), minval=-1.0, maxval=1.0) * init.base_yaw_noise
     xy = xy + jnp.asarray(init.base_pos[:2], jnp.float32)
     xy = xy + jax.random.uniform(k_xy, (2,), minval=-1.0, maxval=1.0) * init.base_pos_noise
-    z = a1.initial_base_z(init) + terrain_geometry.height_at(jnp, xy[0], xy[1], terrain)
     base_q = jnp.asarray(a1.normalized_quat(init.base_quat_wxyz), jnp.float32)
     quat = _common.quat_mul(jnp, _common.yaw_quat(jnp, yaw), base_q)
     vel = jax.random.uniform(k_vel, (6,), minval=-1.0, maxval=1.0) * init.base_vel_noise
     noise = jax.random.uniform(k_dof, (NUM_JOINTS,), minval=-1.0, maxval=1.0) * init.dof_pos_noise
     dof = jnp.asarray(a1.default_dof_pos(init), jnp.float32) + noise
-    return jnp.concatenate([xy, z[None]]), quat, vel[:3], vel[3:], dof
+    pos = _common.spawn_pose(jnp, xy, quat, init, terrain)  # feet on the tread on pit_stairs
+    return pos, quat, vel[:3], vel[3:], dof
