@@ -1,4 +1,4 @@
-"""``rma train | eval | play`` (console script ``rma``; also ``python -m rma`` and ``torchrun -m rma``).
+"""``rma train | eval | play | curve`` (console script ``rma``; also ``python -m rma`` and ``torchrun -m rma``).
 
 Every user error (bad flag, spec, checkpoint, run directory) is one line on
 stderr, ``rma: error: ...``, with exit status 2.
@@ -34,7 +34,7 @@ def _key_values(items: list[str], flag: str) -> dict[str, float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``rma`` argument parser (three sub-commands)."""
+    """The ``rma`` argument parser (train, eval, play, curve)."""
     p = _Parser(prog="rma", description="RMA trainer for rewardspec specs on any backend.")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
 
@@ -74,6 +74,11 @@ def build_parser() -> argparse.ArgumentParser:
             e.add_argument("--plot", help="PNG of the per-term rewards over the rollout")
             e.add_argument("--width", type=int, default=480)
             e.add_argument("--height", type=int, default=360)
+
+    c = sub.add_parser("curve", help="learning-curve PNG from run directories")
+    c.add_argument("--run-dir", nargs="+", required=True, help="one or more run directories")
+    c.add_argument("--out", required=True, help="FILE.png")
+    c.add_argument("--label", nargs="*", help="one label per run directory")
     return p
 
 
@@ -85,6 +90,14 @@ def _run(argv: list[str] | None) -> int:
         flags = {k: getattr(args, k) for k in ("backend", "spec", "phase", "teacher", "num_envs", "iterations",
                                               "seed", "device", "run_dir", "max_minutes", "save_interval")}
         train(flags, args.set, resume=args.resume or "", quiet=args.quiet)
+        return 0
+    if args.cmd == "curve":
+        from rma.curve import plot_curves
+
+        if args.label and len(args.label) != len(args.run_dir):
+            raise RMAError(f"--label: {len(args.label)} labels for {len(args.run_dir)} run directories")
+        plot_curves(args.run_dir, args.out, args.label)
+        print(f"rma: wrote {args.out}")
         return 0
     from rma.config import default_device
 

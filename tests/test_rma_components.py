@@ -138,3 +138,18 @@ def test_bad_checkpoints_are_one_line_errors(tmp_path):
     checkpoint.save(str(wrong), payload)
     with pytest.raises(RMAError, match="weights do not match"):
         checkpoint.build_policy(checkpoint.load(str(wrong)), "cpu")
+
+
+def test_learning_curve_sums_wall_time_over_resumed_segments(tmp_path):
+    from rma.curve import load_curve, plot_curves
+
+    rows = ["iteration,steps,wall_s,fall_rate,forward_speed,mean_reward",
+            "0,10,1.0,1.0,0.1,0.0", "1,20,2.0,0.5,0.2,0.1", "2,30,0.5,0.25,0.3,", "3,40,1.5,0.0,0.4,0.3"]
+    (tmp_path / "metrics.csv").write_text("\n".join(rows) + "\n")
+    curve = load_curve(str(tmp_path))
+    assert curve["wall_s"] == [1.0, 2.0, 2.5, 3.5] and curve["steps"] == [10, 20, 30, 40]
+    assert math.isnan(curve["mean_reward"][2])
+    plot_curves([str(tmp_path)], str(tmp_path / "curve.png"))
+    assert (tmp_path / "curve.png").stat().st_size > 1000
+    with pytest.raises(RMAError, match="no metrics.csv"):
+        load_curve(str(tmp_path / "missing"))
