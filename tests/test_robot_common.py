@@ -80,6 +80,13 @@ def test_init_states_on_the_pit_put_the_feet_on_their_ring_with_random_yaw():
     hind = feet[:, 2:]  # the stance feet stand on the spawn tread, clear of its edges
     np.testing.assert_array_equal(T.level_at(np, hind[..., 0], hind[..., 1], PIT), np.stack([levels] * 2, axis=1))
     np.testing.assert_allclose(clearance[:, 2:], a1.STAND_CLEARANCE, atol=1e-9)
+    z3, z12 = np.zeros((500, 3), np.float32), np.zeros((500, 12), np.float32)
+    st = C.canonical_state(
+        np, PIT, base_pos=nominal.pos.astype(np.float32), base_quat=nominal.quat.astype(np.float32),
+        base_lin_vel=z3, base_ang_vel=z3, dof_pos=nominal.dof_pos.astype(np.float32), dof_vel=z12,
+        default_dof_pos=z12, torques=z12, actions=z12, last_actions=z12,
+    )  # fmt: skip
+    assert not st["undesired_contacts"].any()  # knees and calves clear of the next riser
     np.testing.assert_array_equal(T.level_at(np, s.pos[:, 0], s.pos[:, 1], PIT), levels)  # the trunk too
     np.testing.assert_allclose(s.pos[:, 2], a1.standing_height(init) + 0.15 * levels, atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(s.quat, axis=1), 1.0)
