@@ -41,7 +41,10 @@ STATE_TOL = {"mjx": 1e-5, "pybullet": 1e-4, "torch_mujoco": 1e-5}
 """Check 1: max abs error of every field against the reference."""
 
 REWARD_TOL = {"mjx": 1e-4, "pybullet": 1e-3, "torch_mujoco": 1e-5}
-"""Check 2: max relative error ``|a - b| / max(1, |b|)`` of every scaled term."""
+"""Check 2: max relative error ``|a - b| / max(1, |b|)`` of every scaled term against the reference."""
+
+TARGET_TOL = 1e-5
+"""Check 2: the jax target against the torch target on the reference backend's (same) state."""
 
 ROLLOUT_TOL = {
     "base_pos": 1e-3,
@@ -174,7 +177,7 @@ def check_rewards(spec, numpy_states: dict, reference: str, rng: np.random.Gener
         return float((np.abs(a - b) / np.maximum(1.0, np.abs(b))).max())
 
     tol = {key: REWARD_TOL[key.split("/")[0]] for key in results}
-    tol[f"{reference}/jax"] = REWARD_TOL["torch_mujoco"]
+    tol[f"{reference}/jax"] = TARGET_TOL
     return _compare(results, f"{reference}/torch", tol, rel)
 
 
