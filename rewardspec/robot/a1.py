@@ -94,6 +94,12 @@ CALF_PROBES = (((0.0, 0.0, -0.1), 0.008),)
 
 KNEE_RADIUS = 0.017
 
+THIGH_PROBE_POINTS = tuple(p for p, _ in THIGH_PROBES)
+CALF_PROBE_POINTS = tuple(p for p, _ in CALF_PROBES)
+PROBE_RADII = (FOOT_RADIUS, KNEE_RADIUS, *(r for _, r in THIGH_PROBES), *(r for _, r in CALF_PROBES))
+"""Radii of the points ``kinematics.leg_points_local(xp, q, THIGH_PROBE_POINTS, CALF_PROBE_POINTS)``
+returns per leg: foot, knee, thigh probes, calf probes."""
+
 CONTACT_MODES = ("feet", "all")
 FLOOR_GEOM = "floor"
 
