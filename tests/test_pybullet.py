@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from rewardspec import state as schema
-from rewardspec.backends import _common, make
+from rewardspec.backends import BackendError, _common, make
 from rewardspec.backends.pybullet import frames
 from rewardspec.backends.pybullet.world import patch_trunk_inertial, strip_visuals
 from rewardspec.robot import a1, kinematics
@@ -318,13 +318,33 @@ def test_many_steps_keep_the_schema(randomized):
             assert torch.isfinite(st[name]).all(), name
 
 
+def test_spawn_level_is_writable_and_checked(randomized):
+    randomized.spawn_level = np.full(randomized.num_envs, 2)  # assign (numpy) ...
+    assert randomized.spawn_level.dtype == torch.long and (randomized.spawn_level == 2).all()
+    randomized.spawn_level[0] = 1  # ... or write in place
+    randomized.reset()
+    assert randomized.state()["terrain_level"].tolist()[:2] == [1.0, 2.0]
+    randomized.spawn_level[0] = 11
+    with pytest.raises(BackendError, match=r"spawn_level must lie in \[0, 10\], got 2..11"):
+        randomized.reset()
+    randomized.spawn_level[0] = 0
+    with pytest.raises(BackendError, match=r"spawn_level must have shape \(6,\)"):
+        randomized.spawn_level = [1, 2]
+
+
 def test_bad_arguments_give_one_line_errors(plain):
     with pytest.raises(ValueError, match=r"actions must have shape \(4, 12\)"):
         plain.step(torch.zeros(3, 12))
     with pytest.raises(ValueError, match=r"env_ids must lie in \[0, 4\)"):
         plain.reset([7])
-    with pytest.raises(ValueError, match="terrain.type"):
+    with pytest.raises(BackendError, match="pybullet: terrain.type"):
         make("pybullet", make_spec(Terrain(type="hills")), 1)
+    with pytest.raises(BackendError, match="zero quaternion"):
+        plain.set_root_state(np.zeros((4, 3)), np.zeros((4, 4)), np.zeros((4, 3)), np.zeros((4, 3)))
+    with pytest.raises(BackendError, match="dof vel contains non-finite values"):
+        plain.set_dof_state(np.zeros((4, 12)), np.full((4, 12), np.nan))
+    plain.step(torch.full((4, 12), float("nan")))  # a NaN action is zeroed, never reaches physics
+    assert torch.isfinite(plain.state()["dof_pos"]).all()
 
 
 def test_urdf_patching():

@@ -23,7 +23,7 @@ import numpy as np
 
 from rewardspec import state as schema
 from rewardspec import terrain as terrain_geometry
-from rewardspec.backends import _common
+from rewardspec.backends import BackendError, _common
 from rewardspec.backends.pybullet import control, frames
 from rewardspec.backends.pybullet.world import World, strip_visuals
 from rewardspec.robot import a1
@@ -37,9 +37,14 @@ class PyBulletBackend:
     def __init__(self, spec, num_envs: int, seed: int = 0, device=None):
         import torch
 
-        terrain_geometry.check(spec.terrain)
-        _common.check_control(spec.control)
-        _common.check_randomization(spec.randomization)
+        try:
+            terrain_geometry.check(spec.terrain)
+            _common.check_control(spec.control)
+            _common.check_randomization(spec.randomization)
+            a1.normalized_quat(spec.init.base_quat_wxyz)
+            a1.default_dof_pos(spec.init)
+        except ValueError as e:
+            raise BackendError(f"pybullet: {e}") from None
         self.spec = spec
         self.num_envs = int(num_envs)
         self.device = torch.device("cpu" if device is None else device)
@@ -76,7 +81,7 @@ class PyBulletBackend:
         self._inertial_pos = np.zeros((n, 3))
         self._inertial_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
         self._mj_order = None  # canonical -> MuJoCo qpos order, built on the first qpos() call
-        self.spawn_level = torch.as_tensor(_common.sample_spawn_levels(self._rng, spec.terrain, n), dtype=torch.long)
+        self._spawn = torch.as_tensor(_common.sample_spawn_levels(self._rng, spec.terrain, n), dtype=torch.long)
         self.env_origins = torch.zeros(n, 3)  # every env is its own world, centred on the terrain
         self.num_nonfinite_resets = 0
         self._cache = None  # state() dict, until the next change
@@ -88,6 +93,20 @@ class PyBulletBackend:
         """``(N, 19)`` float32 torch tensor, layout :data:`rewardspec.state.ENV_FACTOR_NAMES`."""
         return self._torch.as_tensor(self._factors, dtype=self._torch.float32).to(self.device)
 
+    @property
+    def spawn_level(self):
+        """``(N,)`` long torch tensor: the ring each env spawns on at its next reset (write in place or assign)."""
+        return self._spawn
+
+    @spawn_level.setter
+    def spawn_level(self, levels) -> None:
+        new = self._torch.as_tensor(
+            np.asarray(levels.cpu() if hasattr(levels, "cpu") else levels), dtype=self._torch.long
+        )
+        if new.shape != (self.num_envs,):
+            raise BackendError(f"pybullet: spawn_level must have shape ({self.num_envs},), got {tuple(new.shape)}")
+        self._spawn.copy_(new)
+
     # ------------------------------------------------------------------ helpers
     def _ids(self, env_ids) -> np.ndarray:
         """``env_ids`` (None, list, numpy or torch) -> sorted unique int64 numpy indices."""
@@ -97,16 +116,18 @@ class PyBulletBackend:
             env_ids = env_ids.detach().cpu().numpy()
         ids = np.unique(np.asarray(env_ids, dtype=np.int64).reshape(-1))
         if ids.size and (ids[0] < 0 or ids[-1] >= self.num_envs):
-            raise ValueError(f"pybullet: env_ids must lie in [0, {self.num_envs}), got {ids.tolist()}")
+            raise BackendError(f"pybullet: env_ids must lie in [0, {self.num_envs}), got {ids.tolist()}")
         return ids
 
-    def _np(self, x, shape, what: str) -> np.ndarray:
+    def _np(self, x, shape, what: str, finite: bool = True) -> np.ndarray:
         """A torch/numpy/list argument as a float64 numpy array of ``shape`` (one-line error otherwise)."""
         if isinstance(x, self._torch.Tensor):
             x = x.detach().cpu().numpy()
         a = np.asarray(x, dtype=np.float64)
         if a.shape != shape:
-            raise ValueError(f"pybullet: {what} must have shape {shape}, got {a.shape}")
+            raise BackendError(f"pybullet: {what} must have shape {shape}, got {a.shape}")
+        if finite and not np.isfinite(a).all():
+            raise BackendError(f"pybullet: {what} contains non-finite values")
         return a
 
     def _invalidate(self) -> None:
@@ -129,7 +150,10 @@ class PyBulletBackend:
         for row, i in enumerate(ids):
             self.worlds[i].set_factors(f[row, _common.FRICTION], f[row, _common.PAYLOAD], f[row, _common.COM])
             self._sync_inertial(i)
-        levels = self.spawn_level.detach().cpu().numpy()[ids]
+        levels = self._spawn.numpy()[ids]
+        top = terrain_geometry.num_levels(spec.terrain)
+        if levels.min() < 0 or levels.max() > top:
+            raise BackendError(f"pybullet: spawn_level must lie in [0, {top}], got {levels.min()}..{levels.max()}")
         init = _common.sample_init_state(self._rng, spec.init, spec.terrain, levels)
         self.set_root_state(init.pos, init.quat, init.lin_vel, init.ang_vel, env_ids=ids)
         self.set_dof_state(init.dof_pos, init.dof_vel, env_ids=ids)
@@ -145,7 +169,7 @@ class PyBulletBackend:
         is the law on the state before the last physics step.
         """
         ctrl = self.spec.control
-        a = self._np(actions, (self.num_envs, schema.NUM_JOINTS), "actions")
+        a = self._np(actions, (self.num_envs, schema.NUM_JOINTS), "actions", finite=False)
         a = np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)  # a non-finite action never reaches physics
         kp, kd = _common.pd_gains(ctrl, self._factors)
         target = _common.pd_targets(np, a, self._q0, ctrl)
@@ -250,7 +274,10 @@ class PyBulletBackend:
         k = len(ids)
         pos = self._np(pos, (k, 3), "pos")
         quat = self._np(quat_wxyz, (k, 4), "quat_wxyz")
-        quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+        norm = np.linalg.norm(quat, axis=1, keepdims=True)
+        if not (norm > 1e-9).all():
+            raise BackendError("pybullet: set_root_state got a zero quaternion")
+        quat = quat / norm
         lin = self._np(lin_vel_world, (k, 3), "lin_vel_world")
         ang = self._np(ang_vel_world, (k, 3), "ang_vel_world")
         pos_i, quat_i, lin_i = frames.link_to_inertial(
