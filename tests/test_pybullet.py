@@ -278,6 +278,23 @@ def test_spawn_on_the_curriculum_ring(randomized):
     np.testing.assert_allclose(st["height_interval"].numpy(), 0.15)
 
 
+def test_stair_boxes_carry_the_robot():
+    """Spawned on ring 3 of the pit, the A1 stands on the stair boxes (PyBullet contact forces), none sinks in."""
+    quadruped = {f"{leg}_{k}": v for leg in schema.LEG_NAMES for k, v in (("hip", 0.0), ("thigh", 0.8), ("calf", -1.5))}
+    b = make("pybullet", make_spec(Terrain(type="pit_stairs"), init=Init(joints=quadruped)), 2, seed=0)
+    b.spawn_level = [3, 3]
+    b.reset()
+    for _ in range(10):
+        b.step(torch.zeros(2, 12))
+    st = b.state()
+    _, force = b.engine_feet()
+    assert (force.sum(axis=1) > 0.5 * 12.0 * 9.81).all()  # the terrain carries (most of) the A1's ~12 kg
+    np.testing.assert_array_equal(st["terrain_level"].numpy(), [3.0, 3.0])
+    assert (st["base_pos"].numpy()[:, 2] > 3 * 0.15 + 0.15).all()  # the trunk stays above ring 3's top
+    assert (st["foot_height"].numpy() > 0.0).all()  # no foot sunk into a box
+    b.close()
+
+
 def test_reset_of_some_envs_leaves_the_others(plain):
     plain.reset()
     for _ in range(3):

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from rewardspec.backends import _common
+
 
 def xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
     """PyBullet ``x, y, z, w`` -> rewardspec ``w, x, y, z`` (last axis)."""
@@ -29,17 +31,7 @@ def wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` of ``wxyz`` quaternions (rotation ``b`` first, then ``a``)."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
+    return _common.quat_mul(np, a, b)
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
@@ -49,15 +41,12 @@ def quat_conj(q: np.ndarray) -> np.ndarray:
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors ``v`` (N, 3) by unit quaternions ``q`` (N, 4, ``wxyz``): ``R(q) v``."""
-    w = q[..., 0:1]
-    u = q[..., 1:4]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    return _common.quat_rotate(np, q, v)
 
 
 def quat_rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors by the inverse of ``q``: ``R(q)^T v`` (world -> body)."""
-    return quat_rotate(quat_conj(q), v)
+    return _common.quat_rotate_inverse(np, q, v)
 
 
 def inertial_to_link(pos_i, quat_i, lin_vel_i, ang_vel, inertial_pos, inertial_quat):
