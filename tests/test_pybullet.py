@@ -111,7 +111,8 @@ def test_masses_inertias_and_limits_match_the_urdf(plain):
 
 
 def test_engine_kinematics_match_the_closed_form_and_mujoco(plain, mj_model):
-    """PyBullet's foot positions == closed-form FK == MuJoCo's, for random poses (link lengths, joint order)."""
+    """PyBullet's foot positions == closed-form FK == MuJoCo's from ``qpos()``, for random poses (link lengths,
+    joint order, the MuJoCo layout of ``qpos``)."""
     import mujoco
 
     s = random_states(np.random.default_rng(0), plain.num_envs)
@@ -121,9 +122,10 @@ def test_engine_kinematics_match_the_closed_form_and_mujoco(plain, mj_model):
     np.testing.assert_allclose(feet, closed, atol=1e-6)
     data = mujoco.MjData(mj_model)
     toes = a1.body_ids(mj_model, a1.FOOT_BODIES)
-    qadr = a1.qpos_indices(mj_model)
+    qpos = plain.qpos()  # MuJoCo layout, for the renderer
+    assert qpos.shape == (plain.num_envs, mj_model.nq)
     for i in range(plain.num_envs):
-        data.qpos[0:3], data.qpos[3:7], data.qpos[qadr] = s["pos"][i], s["quat"][i], s["q"][i]
+        data.qpos[:] = qpos[i]
         mujoco.mj_kinematics(mj_model, data)
         np.testing.assert_allclose(feet[i], data.xpos[toes], atol=1e-6)
 
