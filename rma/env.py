@@ -84,7 +84,7 @@ class RMAEnv:
         self.episode_terms = torch.zeros(n, len(self.term_names), device=dev)
         self.episode_max_level = torch.zeros(n, device=dev)
         self.obs_dim = 3 + 3 + len(self.command_names) + 12 + 12 + NUM_ACTIONS
-        self.factor_dim = int(self._to_torch(backend.env_factors).shape[-1])
+        self.factor_dim = int(self._own(backend.env_factors).shape[-1])
         self.history = torch.zeros(n, cfg.history_len, self.obs_dim, device=dev)
         self.stats = EpisodeStats(n, self.term_names, dev)
         self._noise = self._noise_vector()
@@ -104,7 +104,7 @@ class RMAEnv:
 
     def factors(self) -> torch.Tensor:
         """Privileged env factors e_t (N, 19)."""
-        return self._to_torch(self.backend.env_factors).to(self.device, torch.float32)
+        return self._own(self.backend.env_factors).float()
 
     def step(self, actions: torch.Tensor) -> Step:
         """Apply actions (N, 12) for one policy step; resets ended envs; returns a :class:`Step`."""
@@ -158,8 +158,19 @@ class RMAEnv:
         self._clear(dones)
         return True
 
+    def _own(self, x) -> torch.Tensor:
+        """A torch tensor on the env device that owns its memory.
+
+        JAX arrays are copied after the zero-copy DLPack hand-over: MJX on a GPU
+        donates its state buffers to the next step, and a live torch view of one
+        (env factors, a forwarded state field) would make that step fail.
+        """
+        if isinstance(x, torch.Tensor):
+            return x.to(self.device)
+        return self._to_torch(x).to(self.device).clone()
+
     def _read_state(self) -> dict[str, torch.Tensor]:
-        return {k: self._to_torch(v).to(self.device) for k, v in self.backend.state().items()}
+        return {k: self._own(v) for k, v in self.backend.state().items()}
 
     def _command_dict(self) -> dict[str, torch.Tensor]:
         return {name: self.commands[:, i] for i, name in enumerate(self.command_names)}
@@ -228,7 +239,7 @@ class RMAEnv:
         current = self.backend.spawn_level
         if isinstance(current, np.ndarray):
             current = torch.as_tensor(current.copy())
-        return self._to_torch(current).to(self.device).long().clone()
+        return self._own(current).long().clone()
 
     def _write_spawn(self, spawn: torch.Tensor) -> None:
         """Hand the spawn rings (long (N,)) to the backend in its own storage."""

@@ -39,5 +39,9 @@ class MaskReset:
 
     def write_spawn(self, levels: torch.Tensor) -> None:
         """Set every env's spawn ring (long (N,)) without a host round trip."""
+        import jax.numpy as jnp
+
         state = self.backend.env_state
-        self.backend.env_state = state._replace(spawn_level=self._to_jax(levels.to(torch.int32)))
+        # a JAX-owned copy: the state is donated to the next step, which a torch-owned buffer cannot be
+        levels = jnp.array(self._to_jax(levels.to(torch.int32)), copy=True)
+        self.backend.env_state = state._replace(spawn_level=levels)
