@@ -91,6 +91,18 @@ def test_many_resets_and_steps_keep_the_schema(backends, name):
     assert result["ok"], result["problems"]
 
 
+def test_equal_seeds_draw_equal_envs(spec, backends):
+    """PyBullet draws like MuJoCo CPU: same env factors, spawn rings and initial states for one seed."""
+    ref, other = backends["torch_mujoco"], backends["pybullet"]
+    ref.reset()
+    other.reset()
+    np.testing.assert_array_equal(np.asarray(other.env_factors), np.asarray(ref.env_factors))
+    np.testing.assert_array_equal(np.asarray(other.spawn_level), np.asarray(ref.spawn_level))
+    a, b = other.state(), ref.state()
+    for field in ("base_pos", "base_quat", "base_lin_vel", "dof_pos", "foot_height"):
+        np.testing.assert_allclose(a[field].numpy(), b[field].numpy(), atol=1e-6, err_msg=field)
+
+
 def test_field_error_treats_q_and_minus_q_as_one_rotation():
     q = np.array([[0.5, 0.5, -0.5, 0.5]])
     assert consistency.field_error("base_quat", q, -q) == 0.0

@@ -77,10 +77,12 @@ class PyBulletBackend:
         n, j = self.num_envs, schema.NUM_JOINTS
         self._q, self._qd = np.zeros((n, j)), np.zeros((n, j))
         self._torques, self._actions, self._last_actions = np.zeros((n, j)), np.zeros((n, j)), np.zeros((n, j))
-        self._factors = _common.sample_env_factors(self._rng, spec.randomization, spec.terrain, n)
+        self._factors = np.ones((n, schema.NUM_ENV_FACTORS))  # drawn by reset() below
         self._inertial_pos = np.zeros((n, 3))
         self._inertial_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+        self._quat_ref = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))  # base_quat's sign follows this (see _read_bases)
         self._mj_order = None  # canonical -> MuJoCo qpos order, built on the first qpos() call
+        # draw order (spawn levels, then per reset: factors, init state) as torch_mujoco: equal seeds, equal envs
         self._spawn = torch.as_tensor(_common.sample_spawn_levels(self._rng, spec.terrain, n), dtype=torch.long)
         self.env_origins = torch.zeros(n, 3)  # every env is its own world, centred on the terrain
         self.num_nonfinite_resets = 0
@@ -218,6 +220,11 @@ class PyBulletBackend:
             self._inertial_pos,
             self._inertial_quat,
         )
+        # Bullet returns either of q, -q; keep the hemisphere continuous from the last set/read quaternion,
+        # as MuJoCo's integration does, so base_quat matches MuJoCo's component by component
+        flip = (quat * self._quat_ref).sum(axis=1, keepdims=True) < 0.0
+        quat = np.where(flip, -quat, quat)
+        self._quat_ref = quat
         return pos, quat, lin_vel, ang_vel
 
     def state(self) -> dict:
@@ -278,6 +285,7 @@ class PyBulletBackend:
         if not (norm > 1e-9).all():
             raise BackendError("pybullet: set_root_state got a zero quaternion")
         quat = quat / norm
+        self._quat_ref[ids] = quat
         lin = self._np(lin_vel_world, (k, 3), "lin_vel_world")
         ang = self._np(ang_vel_world, (k, 3), "ang_vel_world")
         pos_i, quat_i, lin_i = frames.link_to_inertial(
