@@ -21,9 +21,12 @@ PyBullet quirks handled here:
 * The default velocity motors are disabled.  Each client loads PyBullet's
   ``pdControlPlugin``: ``PD_CONTROL`` then applies the explicit law
   ``clip(kp * (q* - q) + kd * (qd* - qd), +-force)`` before every physics step
-  (not clipped to the URDF effort limits, so rewardspec's clip is the only one).
+  (not clipped to the URDF effort limits, so rewardspec's clip is the only one;
+  ``q*`` is clamped into the joint range, which :mod:`.control` compensates).
 * Contact friction is the *product* of the two bodies' ``lateralFriction``: the
-  terrain gets 1.0 and the feet get the env's friction coefficient.
+  terrain gets 1.0 and the feet get the env's friction coefficient (MuJoCo: the
+  foot geom's friction wins by priority).  Spinning and rolling friction stay 0
+  (MuJoCo's feet have 0.005 / 1e-4, negligible for a point-like foot).
 * Only the foot spheres collide with the terrain (the robot's other links get a
   collision mask of 0, self-collision is off), like the MuJoCo model.
 """
@@ -173,7 +176,7 @@ class World:
         for foot in self.feet:
             p.changeDynamics(self.robot, foot, lateralFriction=float(friction), physicsClientId=cid)
 
-    # ---------------------------------------------------------------- state I/O
+    # ----------------------------------------------------------------- teardown
     def close(self) -> None:
         """Disconnect the client (idempotent)."""
         if self.cid >= 0:
