@@ -10,8 +10,8 @@ backend (``torch_mujoco``, MuJoCo on the CPU in float64, when it is selected):
    and the rest, which are the same kinematics).
 2. ``rewards``: the spec's compiled per-term rewards (torch target, and the jax
    target too) on those states agree, relative error ``|a - b| / max(1, |b|)``.
-3. ``rollout``: 1 s from the spec's init pose (no noise, nominal env factors)
-   under the same open-loop PD targets.  MJX vs MuJoCo is asserted within
+3. ``rollout``: 1 s from the spec's init pose (no noise, nominal env factors;
+   on ``pit_stairs`` standing on ring 2) under the same open-loop PD targets.  MJX vs MuJoCo is asserted within
    :data:`ROLLOUT_TOL`; PyBullet's divergence is measured and reported only
    (contact and joint-limit models differ between the engines).
 4. ``robustness``: every backend, the spec as written (randomisation, noise):
@@ -189,17 +189,26 @@ def rollout_actions(n: int, steps: int, dt: float) -> np.ndarray:
     return (amp * np.sin(2.0 * np.pi * 1.5 * t + phase)).astype(np.float32)
 
 
+def rollout_spot(terrain) -> np.ndarray:
+    """Where the rollout starts: the origin on a plane, the middle of ring 2's tread on ``pit_stairs``
+    (so the stair boxes carry the robot in every engine)."""
+    if terrain.type != "pit_stairs":
+        return np.zeros(2)
+    return np.array([0.5 * terrain.pit_size + 1.5 * terrain.step_width, 0.0])
+
+
 def check_rollout(make, spec, names, reference: str, n: int, seconds: float) -> dict:
     """Check 3: the same init state and PD targets for ``seconds`` in every backend; per-field max error."""
-    from rewardspec import terrain as terrain_geometry
     from rewardspec.robot import a1
+    from rewardspec.robot.spawn import spawn_pose
 
     spec = quiet_spec(spec)
     steps = max(1, round(seconds / spec.control.dt))
-    z = a1.initial_base_z(spec.init) + float(terrain_geometry.height_at(np, np.zeros(1), np.zeros(1), spec.terrain)[0])
+    quat = a1.normalized_quat(spec.init.base_quat_wxyz)[None]
+    pos = spawn_pose(np, rollout_spot(spec.terrain)[None], quat, spec.init, spec.terrain)[0]
     init = {
-        "pos": np.tile([0.0, 0.0, z], (n, 1)),
-        "quat": np.tile(a1.normalized_quat(spec.init.base_quat_wxyz), (n, 1)),
+        "pos": np.tile(pos, (n, 1)),
+        "quat": np.tile(quat, (n, 1)),
         "lin_vel": np.zeros((n, 3)),
         "ang_vel": np.zeros((n, 3)),
         "dof_pos": np.tile(a1.default_dof_pos(spec.init), (n, 1)),
