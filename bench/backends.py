@@ -297,7 +297,7 @@ def main(argv=None) -> int:
     p.add_argument("--json", metavar="FILE", help="also write all measurements to FILE")
     args = p.parse_args(argv)
     import rewardspec
-    from rewardspec.backends import BACKENDS
+    from rewardspec.backends import BACKENDS, BackendError
 
     names = [n.strip() for n in args.backend.split(",") if n.strip()]
     bad = [n for n in names if n not in BACKENDS]
@@ -323,7 +323,11 @@ def main(argv=None) -> int:
     meta["clock"] = args.clock
     for name in names:
         for batch in batches or (QUICK_BATCH if args.quick else DEFAULT_BATCH)[name]:
-            row = {**measure(name, spec, batch, steps, args.repeats, args.device), **meta}
+            try:
+                row = {**measure(name, spec, batch, steps, args.repeats, args.device), **meta}
+            except BackendError as e:  # e.g. --device cuda without a GPU: one line, no traceback
+                print(f"error: {e}", file=sys.stderr)
+                return 1
             print(json.dumps(row), flush=True)
             rows.append(row)
     print(f"\n{'backend':<14}{'batch':>7}{'env steps/s':>14}{'raw steps/s':>14}{'env/raw':>9}  device")

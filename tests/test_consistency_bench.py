@@ -1,0 +1,44 @@
+"""bench/backends.py keeps working: env and raw loops of the CPU backends, JSON rows, argument errors."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+import rewardspec
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def bench():
+    spec = importlib.util.spec_from_file_location("bench_backends", ROOT / "bench" / "backends.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("name", ["pybullet", "torch_mujoco"])
+def test_measure_gives_env_and_raw_rates(bench, name):
+    spec = rewardspec.load(str(ROOT / "specs" / "plain.yaml"))
+    row = bench.measure(name, spec, batch=2, steps=3, repeats=1)
+    assert row["backend"] == name and row["batch"] == 2
+    assert row["env_steps_per_s"] > 0 and row["raw_steps_per_s"] > 0
+    assert row["ratio"] == pytest.approx(row["env_steps_per_s"] / row["raw_steps_per_s"], rel=1e-2)
+    assert row["device"].startswith("cpu")
+    json.dumps(row)  # one machine-readable line
+
+
+def test_main_prints_json_lines_and_rejects_bad_arguments(bench, capsys, tmp_path):
+    out = tmp_path / "rows.json"
+    args = ["--backend", "pybullet", "--batch", "1", "--steps", "2", "--repeats", "1", "--clock", "process"]
+    assert bench.main([*args, "--spec", str(ROOT / "specs" / "plain.yaml"), "--json", str(out)]) == 0
+    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.startswith("{")]
+    assert len(lines) == 1 and lines[0]["clock"] == "process" and lines[0]["bench"] == "backends"
+    assert json.loads(out.read_text())[0]["batch"] == 1
+    assert bench.main(["--backend", "bullet"]) == 2
+    assert bench.main(["--batch", "a,b"]) == 2
+    assert "unknown bullet" in capsys.readouterr().err
