@@ -293,6 +293,15 @@ def test_reset_by_mask_only_touches_masked_envs(backend):
     np.testing.assert_allclose(z, a1.standing_height(backend.spec.init), atol=1e-6)
     with pytest.raises(BackendError, match="env_ids must lie in"):
         backend.reset(env_ids=[N])
+    # one compile per (num_envs, spec): other env ids, set_* calls and steps reuse the same executables
+    backend.reset(env_ids=[0])
+    backend.reset(env_ids=np.array([3, 1]))
+    backend.set_dof_state(np.zeros((1, 12)), np.zeros((1, 12)), env_ids=[2])
+    backend.set_dof_state(np.zeros((N, 12)), np.zeros((N, 12)))
+    backend.step(np.zeros((N, 12), np.float32))
+    backend.state()
+    for fn in (backend._jit_apply_reset, backend._jit_set_q, backend.jit_step, backend._jit_observe):
+        assert fn._cache_size() == 1
 
 
 def test_nonfinite_state_is_reset_and_counted(backend):
