@@ -13,6 +13,10 @@ torch tensors cached until the next ``step``/``reset``/``set_*``.
 
 PyBullet's own foot positions and contact forces stay available for checks:
 :meth:`PyBulletBackend.engine_feet`.
+
+Cost: one client per env is simple and exact, but PyBullet allocates ~28 MiB
+per ``DIRECT`` client (~35 MiB per env in all): 1024 envs need ~36 GiB of RAM.
+Stepping is sequential (PyBullet holds the GIL).
 """
 
 from __future__ import annotations
