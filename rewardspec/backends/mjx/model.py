@@ -53,7 +53,11 @@ def build_mj_model(spec, *, solver_iterations: int | None = None, ls_iterations:
     """The MuJoCo ``MjModel`` MJX runs: the shared A1 on ``spec.terrain`` with ``spec.control.sim_dt``.
 
     ``solver_iterations`` / ``ls_iterations`` override MuJoCo's defaults (100 / 50)
-    when given; MJX's Newton solver stops early on convergence either way.
+    when given; MJX's Newton solver stops early on convergence either way (its
+    line search, under ``vmap``, runs all ``ls_iterations``).  Measured against
+    MuJoCo C over a 1 s random-action rollout (plain.yaml, CPU): defaults
+    ``|dqpos|`` 6e-7; 4 / 8: 5e-4; 2 / 4: 6e-2 — keep the defaults unless speed
+    matters more than agreement with the CPU backends.
     """
     mj_spec = a1.build_spec(spec.terrain, contacts="feet", control=spec.control)
     mj_spec.add_numeric(name="max_contact_points", data=[CONTACTS_PER_FOOT * len(a1.FOOT_GEOMS)])
