@@ -166,6 +166,13 @@ def test_eval_cli_writes_the_metrics_json(spec_path, teacher, tmp_path, capsys):
     assert result["tracking_error"] == pytest.approx(abs(result["forward_speed"] - 0.5), abs=0.5)
 
 
+def test_a_torch_mujoco_checkpoint_evaluates_on_pybullet(spec_path, teacher):
+    """sim2sim: any checkpoint runs on any backend (same observation layout)."""
+    result = evaluate(os.path.join(teacher, "checkpoints", "model_1.pt"), "pybullet", spec_path, num_envs=2,
+                      seconds=0.2)
+    assert result["backend"] == "pybullet" and result["num_envs"] == 2 and 0.0 <= result["fall_rate"] <= 1.0
+
+
 def _gl_backend():
     """A MUJOCO_GL value that can render here (egl, then osmesa), or None."""
     probe = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/>"
