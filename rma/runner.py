@@ -62,6 +62,7 @@ class Loop:
             elapsed = time.time() - self.t_start
             # stop if the next iteration (and a checkpoint) would not fit in the allowed wall time
             stop = cfg.max_minutes > 0 and elapsed + 1.5 * took > cfg.max_minutes * 60
+            stop = self._agree(stop)
             keep = self.iteration % cfg.save_interval == 0
             due = keep or time.time() - last_save > cfg.save_minutes * 60
             if due or stop or self.iteration >= cfg.iterations:
@@ -74,6 +75,14 @@ class Loop:
                 break
         self.logger.close()
         return metrics
+
+    def _agree(self, stop: bool) -> bool:
+        """Under DDP every rank must stop at the same iteration: stop if any rank wants to."""
+        if self.dist.world_size <= 1:
+            return stop
+        flag = torch.tensor([1.0 if stop else 0.0], device=self.device)
+        torch.distributed.all_reduce(flag, op=torch.distributed.ReduceOp.MAX)
+        return bool(flag.item())
 
     def save(self, keep: bool = False) -> None:
         """Write ``latest.pt`` (and ``model_<iteration>.pt`` when ``keep``) on the main rank."""
