@@ -13,8 +13,11 @@ if [ -d .whl ]; then
 fi
 export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
 RMA="python3 -m rma"
+# A run dir travels back as one tarball under the 16 MiB file limit: config, metrics, TensorBoard and the latest
+# checkpoint only (the numbered checkpoints stay on the machine).
+pack() { tar czf "$2" --exclude="$1/checkpoints/model_*.pt" "$1"; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/device.txt"
-git rev-parse HEAD 2>/dev/null | tee -a "$OUT/device.txt"
+echo "commit ${COMMIT:-unknown}" | tee -a "$OUT/device.txt"
 for step in ${STEPS:-bench}; do
   echo "=== $step $(date -u +%FT%TZ)"
   case "$step" in
@@ -26,14 +29,14 @@ for step in ${STEPS:-bench}; do
       if [ -f "runs/${spec}-teacher.tgz" ]; then tar xzf "runs/${spec}-teacher.tgz"; fi
       if [ -d "$rd" ]; then args=(--resume "$rd"); else args=(--backend mjx --spec "specs/${spec}.yaml" --run-dir "$rd"); fi
       $RMA train "${args[@]}" --iterations 100000 --max-minutes "$mins" --quiet 2>&1 | grep -v warp | tail -40
-      tar czf "$OUT/${spec}-teacher.tgz" "$rd" ;;
+      pack "$rd" "$OUT/${spec}-teacher.tgz" ;;
     student_*)  # student_<spec>[_<minutes>]
       IFS=_ read -r _ spec mins <<<"$step"; mins="${mins:-3}"; rd="runs/${spec}-student"
       if [ -f "runs/${spec}-student.tgz" ]; then tar xzf "runs/${spec}-student.tgz"; fi
       if [ -d "$rd" ]; then args=(--resume "$rd"); else args=(--backend mjx --spec "specs/${spec}.yaml" --phase student \
         --teacher "runs/${spec}-teacher/checkpoints/latest.pt" --run-dir "$rd"); fi
       $RMA train "${args[@]}" --iterations 100000 --max-minutes "$mins" --quiet 2>&1 | grep -v warp | tail -20
-      tar czf "$OUT/${spec}-student.tgz" "$rd" ;;
+      pack "$rd" "$OUT/${spec}-student.tgz" ;;
     eval_*)  # eval_<spec>_<phase>
       IFS=_ read -r _ spec phase <<<"$step"
       $RMA eval --checkpoint "runs/${spec}-${phase}/checkpoints/latest.pt" --backend mjx --spec "specs/${spec}.yaml" \
