@@ -276,6 +276,20 @@ def test_samplers_agree_on_ranges(backend):
 # ---------------------------------------------------------------------------- resets and faults
 
 
+def test_equal_seeds_draw_equal_reset_states_as_torch_mujoco():
+    """sampler="numpy" (the CPU default) follows torch_mujoco's draw order: same seed, same spawn states."""
+    spec = make_spec(init=Init(base_quat_wxyz=BIPEDAL_QUAT, joints=BIPEDAL_JOINTS, dof_pos_noise=0.05,
+                               base_pos_noise=0.3, base_yaw_noise=1.0, base_vel_noise=0.1))
+    ours, ref = make("mjx", spec, N, seed=7), make("torch_mujoco", spec, N, seed=7)
+    for _ in range(2):
+        a, b = ours.state(), ref.state()
+        for name in ("base_pos", "base_quat", "dof_pos", "base_lin_vel", "base_ang_vel"):
+            np.testing.assert_allclose(np.asarray(a[name]), b[name].numpy(), atol=1e-6, err_msg=name)
+        np.testing.assert_allclose(np.asarray(ours.env_factors), ref.env_factors.numpy(), atol=1e-6)
+        ours.reset([1, 2])
+        ref.reset([1, 2])
+
+
 def test_reset_by_mask_only_touches_masked_envs(backend):
     backend.reset()
     for _ in range(3):

@@ -87,8 +87,7 @@ class MjxBackend:
         self._jit_reset = jax.jit(self.core.reset, donate_argnums=donate)
         self._jit_set_q = jax.jit(self.core.set_q, donate_argnums=donate)
         self._jit_observe = jax.jit(self.core.observe)
-        # the same draw order as the other backends, so equal seeds give equal factors and spawn states
-        _common.sample_env_factors(self._rng, spec.randomization, spec.terrain, self.num_envs)
+        # the draw order of torch_mujoco (spawn rings, then reset: factors, init), so equal seeds draw equal states
         levels = _common.sample_spawn_levels(self._rng, spec.terrain, self.num_envs).astype(np.int32)
         key = jax.device_put(jax.random.PRNGKey(seed), self.device)
         self._state = self._jit_init(key, jax.device_put(levels, self.device))
