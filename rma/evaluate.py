@@ -59,6 +59,8 @@ def fix_commands(env, fixed: dict[str, float]) -> None:
 def prepare(ckpt_path: str, backend: str, spec_path: str, num_envs: int, device: str, seed: int,
             commands: dict[str, float] | None = None, spawn_level: int = 0):
     """Load checkpoint and spec, build the env (curriculum off, fixed spawn ring); returns ``(env, policy, ckpt)``."""
+    if str(device).startswith("cuda") and not torch.cuda.is_available():
+        raise RMAError(f"--device {device}: no CUDA device visible to torch")
     ckpt = checkpoint.load(ckpt_path)
     cfg = from_dict(ckpt["config"])
     cfg.env.curriculum = False
