@@ -40,7 +40,12 @@ def save(path: str, payload: dict) -> None:
 
 
 def load(path: str) -> dict:
-    """Load and check a checkpoint; any problem is an :class:`RMAError` naming the file."""
+    """Load and check a checkpoint (a file, or a run directory: its ``checkpoints/latest.pt``).
+
+    Any problem is an :class:`RMAError` naming the file.
+    """
+    if os.path.isdir(path):
+        path = os.path.join(path, "checkpoints", "latest.pt")
     if not os.path.isfile(path):
         raise RMAError(f"checkpoint {path}: no such file")
     try:

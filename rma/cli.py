@@ -42,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--backend", choices=("mjx", "torch_mujoco", "pybullet"))
     t.add_argument("--spec", help="rewardspec YAML spec")
     t.add_argument("--phase", choices=("teacher", "student"))
-    t.add_argument("--teacher", help="teacher checkpoint (student phase)")
+    t.add_argument("--teacher", help="teacher checkpoint or run directory (student phase)")
     t.add_argument("--num-envs", type=int, help="envs per rank (default: 4096 for mjx on cuda, 16-32 on CPU)")
     t.add_argument("--iterations", type=int, help="total iterations of the run (a resumed run continues to it)")
     t.add_argument("--seed", type=int)
@@ -57,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     for name, helptext in (("eval", "measure a checkpoint"), ("play", "render a checkpoint to mp4/gif")):
         e = sub.add_parser(name, help=helptext)
-        e.add_argument("--checkpoint", required=True)
+        e.add_argument("--checkpoint", required=True, help="checkpoint file or run directory (its latest.pt)")
         e.add_argument("--backend", required=True, choices=("mjx", "torch_mujoco", "pybullet"))
         e.add_argument("--spec", required=True)
         e.add_argument("--num-envs", type=int, default=1024 if name == "eval" else 1)

@@ -89,8 +89,8 @@ def test_ppo_improves_standing(spec_path, tmp_path, backend, num_envs, iteration
 
 def test_student_lowers_the_latent_error(spec_path, teacher, tmp_path):
     run = tmp_path / "student"
-    ckpt = os.path.join(teacher, "checkpoints", "latest.pt")
-    train(flags(spec_path, run, num_envs=16, iterations=6, phase="student", teacher=ckpt), [], quiet=True)
+    # --teacher takes a checkpoint file or a run directory (its latest checkpoint)
+    train(flags(spec_path, run, num_envs=16, iterations=6, phase="student", teacher=teacher), [], quiet=True)
     mse = [float(r["latent_mse"]) for r in rows(run)]
     assert mse[-1] < 0.7 * mse[0] and mse[-1] < min(mse[:3]), mse
     path = os.path.join(run, "checkpoints", "latest.pt")
