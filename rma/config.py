@@ -93,6 +93,7 @@ class TrainConfig:
     run_dir: str = ""
     save_interval: int = 50  # iterations between checkpoints
     save_minutes: float = 2.0  # ... or minutes of wall time, whichever comes first
+    keep_checkpoints: bool = True  # also keep model_<iteration>.pt every save_interval (else latest.pt only)
     max_minutes: float = 0.0  # stop cleanly (and checkpoint) after this much wall time; 0 = never
     torch_threads: int = 0  # torch intra-op threads; 0 = 1 on a CPU device (the simulator owns the cores)
     env: EnvConfig = field(default_factory=EnvConfig)

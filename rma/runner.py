@@ -63,10 +63,10 @@ class Loop:
             # stop if the next iteration (and a checkpoint) would not fit in the allowed wall time
             stop = cfg.max_minutes > 0 and elapsed + 1.5 * took > cfg.max_minutes * 60
             stop = self._agree(stop)
-            keep = self.iteration % cfg.save_interval == 0
-            due = keep or time.time() - last_save > cfg.save_minutes * 60
+            on_interval = self.iteration % cfg.save_interval == 0
+            due = on_interval or time.time() - last_save > cfg.save_minutes * 60
             if due or stop or self.iteration >= cfg.iterations:
-                self.save(keep=keep)
+                self.save(keep=on_interval and cfg.keep_checkpoints)
                 last_save = time.time()
             if stop:
                 if self.dist.is_main:

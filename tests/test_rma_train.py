@@ -146,9 +146,11 @@ def test_killed_run_resumes_from_its_last_checkpoint(spec_path, tmp_path):
 
 def test_max_minutes_stops_cleanly_with_a_checkpoint(spec_path, tmp_path):
     run = tmp_path / "timed"
-    metrics = train(flags(spec_path, run, num_envs=4, iterations=10_000, max_minutes=0.01), SMALL, quiet=True)
+    metrics = train(flags(spec_path, run, num_envs=4, iterations=10_000, max_minutes=0.01, save_interval=1),
+                    SMALL + ["keep_checkpoints=false"], quiet=True)
     ckpt = checkpoint.load(os.path.join(run, "checkpoints", "latest.pt"))
     assert 1 <= ckpt["iteration"] == metrics["iteration"] < 10_000
+    assert os.listdir(os.path.join(run, "checkpoints")) == ["latest.pt"]  # keep_checkpoints=false
 
 
 def test_eval_cli_writes_the_metrics_json(spec_path, teacher, tmp_path, capsys):
