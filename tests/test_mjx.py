@@ -354,7 +354,7 @@ def test_random_pushes_set_the_trunk_xy_velocity_on_schedule(backend):
     spec = dataclasses.replace(backend.spec, randomization=rand)
     core = MjxCore(spec, backend.mj_model, backend.core.mx, backend.layout)
     assert core.push_every == 2
-    push_step = jax.jit(core.step)
+    push_step = jax.jit(jax.vmap(core.step_one))  # the physics step alone (no auto-reset branch to compile)
     backend.reset()
     a = jnp.zeros((N, 12), jnp.float32)
     st = backend.env_state
@@ -391,8 +391,8 @@ def test_functional_core_is_pure_and_matches_the_stateful_backend(backend):
     np.testing.assert_array_equal(np.asarray(pure.data.qpos), np.asarray(backend.env_state.data.qpos))
     np.testing.assert_array_equal(np.asarray(start.actions), 0.0)  # the input state is untouched
     # per-env functions vmap: observe_one over the batch equals the batch observe
-    one = jax.vmap(backend.core.observe_one)(pure)
-    batch = observe_fn(pure)
+    one = jax.jit(jax.vmap(backend.core.observe_one))(pure)
+    batch = jax.jit(observe_fn)(pure)
     for name in schema.FIELDS:
         np.testing.assert_allclose(np.asarray(one[name]), np.asarray(batch[name]), atol=1e-6, err_msg=name)
     assert callable(step_fn)
