@@ -5,9 +5,10 @@ logging, checkpoints every ``save_interval`` iterations or ``save_minutes`` of
 wall time (atomic, ``checkpoints/latest.pt``), and the ``max_minutes`` stop.
 A killed run loses at most one checkpoint interval; ``--resume`` restores
 networks, normalisers, optimiser, learning rate, RNG states and the iteration
-count from ``latest.pt``.  (Backend simulators cannot be snapshotted, so a
-resumed run re-spawns its envs and re-seeds the backend with
-``seed + iteration``; the trainer's own RNG continues exactly.)
+count from ``latest.pt``, and the curriculum's spawn rings (same env count).
+(Backend simulators cannot be snapshotted, so a resumed run re-spawns its
+envs and re-seeds the backend with ``seed + iteration``; the trainer's own
+RNG continues exactly.)
 """
 
 from __future__ import annotations
@@ -91,7 +92,8 @@ class Loop:
         payload = {"kind": self.kind, "iteration": self.iteration, "total_steps": self.total_steps,
                    "config": to_dict(self.cfg), "obs_dim": self.env.obs_dim, "factor_dim": self.env.factor_dim,
                    "num_actions": 12, "commands": self.env.command_names, "spec_name": self.env.spec.name,
-                   "rng": checkpoint.rng_state(), "env_rng": self.env.generator.get_state(), **self.payload()}
+                   "rng": checkpoint.rng_state(), "env_rng": self.env.generator.get_state(),
+                   "spawn_level": self.env._spawn_levels().cpu() if self.env.curriculum else None, **self.payload()}
         checkpoint.save(self.latest_path, payload)
         if keep:
             checkpoint.save(os.path.join(self.cfg.run_dir, "checkpoints", f"model_{self.iteration}.pt"), payload)
@@ -103,6 +105,9 @@ class Loop:
         checkpoint.set_rng_state(ckpt["rng"])
         if "env_rng" in ckpt:
             self.env.generator.set_state(ckpt["env_rng"])
+        levels = ckpt.get("spawn_level")
+        if self.env.curriculum and levels is not None and levels.shape == (self.env.num_envs,):
+            self.env._write_spawn(levels.to(self.env.device))  # curriculum progress survives a resume
 
     # subclasses
     steps_per_env = 1

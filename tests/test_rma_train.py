@@ -121,6 +121,22 @@ def test_resume_continues_iterations_optimizer_and_normalizer(spec_path, teacher
     assert os.path.isfile(os.path.join(teacher, "checkpoints", "model_3.pt"))
 
 
+def test_resume_keeps_the_curriculum_levels(tmp_path):
+    pit = {**STAND, "terrain": {"type": "pit_stairs", "num_levels": 10, "step_height": 0.15, "curriculum": True}}
+    spec = tmp_path / "pit.yaml"
+    spec.write_text(yaml.safe_dump(pit, sort_keys=False))
+    run = tmp_path / "pit"
+    train(flags(str(spec), run, num_envs=4, iterations=1), SMALL, quiet=True)
+    latest = os.path.join(run, "checkpoints", "latest.pt")
+    ckpt = checkpoint.load(latest)
+    assert ckpt["spawn_level"].shape == (4,)
+    ckpt["spawn_level"] = torch.full((4,), 6)  # pretend the curriculum had reached ring 6
+    checkpoint.save(latest, ckpt)
+    train({"iterations": 2}, [], resume=str(run), quiet=True)
+    levels = checkpoint.load(latest)["spawn_level"]
+    assert levels.min() >= 4, levels  # one iteration can demote by a ring or two, not back to 0
+
+
 def test_killed_run_resumes_from_its_last_checkpoint(spec_path, tmp_path):
     run = tmp_path / "killed"
     cmd = [sys.executable, "-m", "rma", "train", "--backend", "torch_mujoco", "--spec", spec_path,
