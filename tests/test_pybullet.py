@@ -239,6 +239,30 @@ def test_engine_side_pd_is_the_explicit_law():
     explicit.close()
 
 
+@pytest.mark.parametrize("decimation", [1, 3])
+def test_torques_are_the_law_on_the_state_before_the_last_physics_step(decimation):
+    def backend(dec):
+        b = make("pybullet", Spec(**{**make_spec().__dict__, "control": Control(decimation=dec)}), 2, seed=0)
+        set_states(b, s)
+        return b
+
+    s = random_states(np.random.default_rng(8), 2)
+    s["pos"][:, 2] += 2.0
+    actions = np.random.default_rng(9).uniform(-2, 2, (2, 12))
+    q, qd = s["q"], s["qd"]
+    if decimation > 1:  # a same-seed twin one physics step short holds the state before the last step
+        twin = backend(decimation - 1)
+        twin.step(torch.as_tensor(actions))
+        q, qd = twin._q.copy(), twin._qd.copy()
+        twin.close()
+    b = backend(decimation)
+    b.step(torch.as_tensor(actions))
+    q0 = np.array(b.spec.init.default_dof_pos)
+    expected = _common.pd_torques(np, actions, q, qd, q0, b.spec.control, b._factors)
+    np.testing.assert_allclose(b.state()["torques"].numpy(), expected, rtol=1e-5, atol=1e-4)
+    b.close()
+
+
 def test_zero_damping_takes_the_explicit_path():
     """kd = 0 cannot use the engine path (its target-velocity offset divides by kd): still the exact law."""
     spec = make_spec()
