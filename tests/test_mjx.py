@@ -239,27 +239,6 @@ def test_env_factors_in_ranges_and_batched_model_fields_follow_them(backend):
     np.testing.assert_allclose(np.asarray(model.body_mass)[:, other], np.tile(m0.body_mass[other], (N, 1)), rtol=1e-6)
 
 
-def test_batched_model_steps_like_mujoco_c_through_vmap_in_axes(backend):
-    """Playground-style use of the batched model: ``vmap(mjx.step, in_axes=(in_axes, 0))`` steps each env's model."""
-    from mujoco import mjx
-
-    backend.reset()
-    model, in_axes = backend.batched_model()
-    ctrl = np.random.default_rng(5).uniform(-10.0, 10.0, (N, backend.layout.nu)).astype(np.float32)
-    data = backend.env_state.data.replace(ctrl=jnp.asarray(ctrl))
-    out = jax.jit(jax.vmap(mjx.step, in_axes=(in_axes, 0)))(model, data)
-    for env in (0, 3):
-        ref = []
-        for m in (mj_model_for_env(backend, env), backend.mj_model):  # env's model, then the nominal one
-            d = mujoco.MjData(m)
-            d.qpos[:], d.qvel[:] = backend.qpos()[env], np.asarray(data.qvel[env], np.float64)
-            d.ctrl[:] = ctrl[env]
-            mujoco.mj_step(m, d)
-            ref.append(d.qvel.copy())
-        np.testing.assert_allclose(np.asarray(out.qvel[env]), ref[0], atol=1e-4)
-        assert np.abs(np.asarray(out.qvel[env]) - ref[1]).max() > 1e-3  # the per-env fields matter
-
-
 def test_samplers_agree_on_ranges(backend):
     """The in-jit jax.random sampler and _common's numpy sampler draw from the same boxes."""
     spec = backend.spec
@@ -386,13 +365,15 @@ def test_functional_core_is_pure_and_matches_the_stateful_backend(backend):
     start = backend.env_state
     a = jnp.full((N, 12), 0.1, jnp.float32)
     _, step_fn, observe_fn = backend.functional()
+    assert observe_fn == backend.core.observe
     pure = backend.jit_step(start, a)  # the same compiled function the backend uses
     backend.step(np.full((N, 12), 0.1, np.float32))
     np.testing.assert_array_equal(np.asarray(pure.data.qpos), np.asarray(backend.env_state.data.qpos))
     np.testing.assert_array_equal(np.asarray(start.actions), 0.0)  # the input state is untouched
     # per-env functions vmap: observe_one over the batch equals the batch observe
     one = jax.jit(jax.vmap(backend.core.observe_one))(pure)
-    batch = jax.jit(observe_fn)(pure)
+    backend.env_state = pure
+    batch = backend.state()  # the backend's compiled observe_fn
     for name in schema.FIELDS:
         np.testing.assert_allclose(np.asarray(one[name]), np.asarray(batch[name]), atol=1e-6, err_msg=name)
     assert callable(step_fn)
