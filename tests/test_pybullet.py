@@ -396,3 +396,41 @@ def test_urdf_patching():
     patched = patch_trunk_inertial(text, 5.5, (0.1, -0.2, 0.3))
     assert '<mass value="5.5"/>' in patched and 'xyz="0.1 -0.2 0.3"' in patched
     assert patched.count("<mass") == text.count("<mass")
+
+
+# ------------------------------------------------------------------ worker processes
+
+
+def test_worker_processes_give_bit_identical_envs(monkeypatch):
+    """REWARDSPEC_PYBULLET_WORKERS spreads the worlds over processes; every number stays the same."""
+    from rewardspec.backends.pybullet.env import PyBulletBackend
+
+    spec = make_spec(Terrain(type="pit_stairs", max_init_level=3), RANDOM)  # CoM offsets: URDF reloads in workers
+    local = PyBulletBackend(spec, 5, seed=3)
+    monkeypatch.setenv("REWARDSPEC_PYBULLET_WORKERS", "2")
+    spread = make("pybullet", spec, 5, seed=3)
+    assert spread.workers == 2
+    with pytest.raises(BackendError, match="worker processes"):
+        _ = spread.worlds
+    rng = np.random.default_rng(0)
+    s = random_states(rng, 5)
+    set_states(local, s)
+    set_states(spread, s)
+    for t in range(12):
+        actions = rng.uniform(-1, 1, (5, 12))
+        local.step(actions)
+        spread.step(actions)
+        if t == 5:
+            local.reset([1, 3])
+            spread.reset([1, 3])
+    a, b = local.state(), spread.state()
+    for name in a:
+        torch.testing.assert_close(a[name], b[name], rtol=0, atol=0, msg=name)
+    np.testing.assert_array_equal(local.env_factors.numpy(), spread.env_factors.numpy())
+    for x, y in zip(local.engine_feet(), spread.engine_feet(), strict=True):
+        np.testing.assert_array_equal(x, y)
+    local.close()
+    spread.close()
+    monkeypatch.setenv("REWARDSPEC_PYBULLET_WORKERS", "many")
+    with pytest.raises(BackendError, match="REWARDSPEC_PYBULLET_WORKERS must be a non-negative integer"):
+        make("pybullet", spec, 2)

@@ -16,11 +16,15 @@ PyBullet's own foot positions and contact forces stay available for checks:
 
 Cost: one client per env is simple and exact, but PyBullet allocates ~28 MiB
 per ``DIRECT`` client (~35 MiB per env in all): 1024 envs need ~36 GiB of RAM.
-Stepping is sequential (PyBullet holds the GIL).
+PyBullet holds the GIL while it steps, so ``REWARDSPEC_PYBULLET_WORKERS=W`` (or
+``workers=W``) spreads the worlds over ``W`` worker processes
+(:class:`~.group.WorkerWorlds`), with bit-identical results; the default 0
+keeps them in this process.
 """
 
 from __future__ import annotations
 
+import os
 import tempfile
 
 import numpy as np
@@ -28,8 +32,9 @@ import numpy as np
 from rewardspec import state as schema
 from rewardspec import terrain as terrain_geometry
 from rewardspec.backends import BackendError, _common
-from rewardspec.backends.pybullet import control, frames
-from rewardspec.backends.pybullet.world import World, strip_visuals
+from rewardspec.backends.pybullet import frames
+from rewardspec.backends.pybullet.group import WorkerWorlds, Worlds
+from rewardspec.backends.pybullet.world import strip_visuals
 from rewardspec.robot import a1
 
 
@@ -38,7 +43,7 @@ class PyBulletBackend:
 
     name = "pybullet"
 
-    def __init__(self, spec, num_envs: int, seed: int = 0, device=None):
+    def __init__(self, spec, num_envs: int, seed: int = 0, device=None, workers: int | None = None):
         import torch
 
         try:
@@ -63,21 +68,21 @@ class PyBulletBackend:
         urdf_path = f"{self._tmpdir.name}/a1.urdf"
         with open(urdf_path, "w") as f:
             f.write(urdf_text)
-        boxes = terrain_geometry.boxes(spec.terrain)
-        self.worlds: list[World] = []
-        for _ in range(self.num_envs):
-            self.worlds.append(
-                World(
-                    urdf_path,
-                    urdf_text,
-                    boxes,
-                    sim_dt=float(spec.control.sim_dt),
-                    gravity=schema.GRAVITY,
-                    joint_names=a1.JOINT_NAMES_MJ,
-                    foot_links=a1.FOOT_BODIES,
-                    tmpdir=self._tmpdir.name,
-                )
-            )
+        world_kwargs = dict(
+            urdf_path=urdf_path,
+            urdf_text=urdf_text,
+            boxes=terrain_geometry.boxes(spec.terrain),
+            sim_dt=float(spec.control.sim_dt),
+            gravity=schema.GRAVITY,
+            joint_names=a1.JOINT_NAMES_MJ,
+            foot_links=a1.FOOT_BODIES,
+            tmpdir=self._tmpdir.name,
+        )
+        self.workers = _workers(workers, self.num_envs)
+        if self.workers:
+            self._group = WorkerWorlds(self.num_envs, world_kwargs, self.workers)
+        else:
+            self._group = Worlds(self.num_envs, world_kwargs)
         n, j = self.num_envs, schema.NUM_JOINTS
         self._q, self._qd = np.zeros((n, j)), np.zeros((n, j))
         self._torques, self._actions, self._last_actions = np.zeros((n, j)), np.zeros((n, j)), np.zeros((n, j))
@@ -93,6 +98,13 @@ class PyBulletBackend:
         self._cache = None  # state() dict, until the next change
         self._raw = None  # (N, 13) raw PyBullet base states read since the last change
         self.reset()
+
+    @property
+    def worlds(self):
+        """The :class:`~.world.World` of every env (in-process backends only: tests, benchmarks)."""
+        if self.workers:
+            raise BackendError("pybullet: the worlds live in worker processes (REWARDSPEC_PYBULLET_WORKERS > 0)")
+        return self._group.worlds
 
     @property
     def env_factors(self):
@@ -139,10 +151,9 @@ class PyBulletBackend:
     def _invalidate(self) -> None:
         self._cache = self._raw = None
 
-    def _sync_inertial(self, i: int) -> None:
-        w = self.worlds[i]
-        self._inertial_pos[i] = w.inertial_pos
-        self._inertial_quat[i] = frames.xyzw_to_wxyz(w.inertial_quat_xyzw)
+    def _sync_inertial(self) -> None:
+        pos, quat_xyzw = self._group.inertial()
+        self._inertial_pos[:], self._inertial_quat[:] = pos, frames.xyzw_to_wxyz(quat_xyzw)
 
     # -------------------------------------------------------------- simulation
     def reset(self, env_ids=None) -> None:
@@ -153,9 +164,8 @@ class PyBulletBackend:
         spec = self.spec
         f = _common.sample_env_factors(self._rng, spec.randomization, spec.terrain, len(ids))
         self._factors[ids] = f
-        for row, i in enumerate(ids):
-            self.worlds[i].set_factors(f[row, _common.FRICTION], f[row, _common.PAYLOAD], f[row, _common.COM])
-            self._sync_inertial(i)
+        self._group.set_factors(ids, f[:, _common.FRICTION], f[:, _common.PAYLOAD], f[:, _common.COM])
+        self._sync_inertial()
         levels = self._spawn.numpy()[ids]
         top = terrain_geometry.num_levels(spec.terrain)
         if levels.min() < 0 or levels.max() > top:
@@ -179,21 +189,21 @@ class PyBulletBackend:
         a = np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)  # a non-finite action never reaches physics
         kp, kd = _common.pd_gains(ctrl, self._factors)
         target = _common.pd_targets(np, a, self._q0, ctrl)
-        dec, limit = int(ctrl.decimation), float(ctrl.torque_limit)
-        if (kd > 0.0).all():
-            lo, hi = self._joint_range
-            q_last, qd_last = control.step_engine_pd(self.worlds, self._q, self._qd, target, kp, kd, lo, hi, limit, dec)
-        else:
-            q_last, qd_last = control.step_explicit(self.worlds, self._q, self._qd, target, kp, kd, limit, dec)
+        limit = float(ctrl.torque_limit)
+        q, qd, q_last, qd_last, bases = self._group.step(
+            self._q, self._qd, target, kp, kd, *self._joint_range, limit, int(ctrl.decimation)
+        )
+        self._q[:], self._qd[:] = q, qd
         self._torques = np.clip(kp * (target - q_last) - kd * qd_last, -limit, limit)
         self._last_actions = self._actions
         self._actions = np.clip(a, -ctrl.clip_actions, ctrl.clip_actions)
         self._invalidate()
+        self._raw = bases  # reused by state() unless an env is reset
         self._reset_exploded()
 
     def _reset_exploded(self) -> None:
         """Reset (and count) envs whose joint or base state is non-finite or faster than ``EXPLODE_QVEL``."""
-        raw = self._raw = self._read_raw_bases()  # reused by state() unless an env is reset
+        raw = self._raw
         bad = _common.nonfinite_envs(
             np.concatenate([raw[:, 0:7], self._q], axis=1), np.concatenate([raw[:, 7:13], self._qd], axis=1)
         )
@@ -203,18 +213,11 @@ class PyBulletBackend:
             self.reset(ids)
 
     # ------------------------------------------------------------------- state
-    def _read_raw_bases(self) -> np.ndarray:
-        """``(N, 13)`` PyBullet base states: inertial-frame position, quat xyzw, world lin/ang velocity."""
-        raw = np.empty((self.num_envs, 13))
-        for i, w in enumerate(self.worlds):
-            pos, orn = w.p.getBasePositionAndOrientation(w.robot, physicsClientId=w.cid)
-            lin, ang = w.p.getBaseVelocity(w.robot, physicsClientId=w.cid)
-            raw[i, 0:3], raw[i, 3:7], raw[i, 7:10], raw[i, 10:13] = pos, orn, lin, ang
-        return raw
-
     def _read_bases(self):
         """Trunk link pose and world velocities of every env: ``(pos, quat_wxyz, lin_vel, ang_vel)``."""
-        raw = self._raw if self._raw is not None else self._read_raw_bases()
+        if self._raw is None:
+            self._raw = self._group.read_bases()
+        raw = self._raw
         ang_vel = raw[:, 10:13]
         pos, quat, lin_vel = frames.inertial_to_link(
             raw[:, 0:3],
@@ -257,16 +260,7 @@ class PyBulletBackend:
     def engine_feet(self) -> tuple[np.ndarray, np.ndarray]:
         """PyBullet's own foot sphere centres ``(N, 4, 3)`` (its forward kinematics, env-origin frame) and
         summed foot-terrain normal forces ``(N, 4)`` from the last ``stepSimulation`` (N)."""
-        n = self.num_envs
-        feet = np.empty((n, schema.NUM_LEGS, 3))
-        force = np.zeros((n, schema.NUM_LEGS))
-        for i, w in enumerate(self.worlds):
-            links = w.p.getLinkStates(w.robot, w.feet, computeForwardKinematics=1, physicsClientId=w.cid)
-            feet[i] = [s[4] for s in links]  # URDF link frame origin = foot sphere centre
-            for c in w.p.getContactPoints(bodyA=w.robot, physicsClientId=w.cid):
-                if c[3] in w.feet:
-                    force[i, w.feet.index(c[3])] += c[9]
-        return feet, force
+        return self._group.engine_feet()
 
     def qpos(self) -> np.ndarray:
         """``(N, 19)`` float64 MuJoCo ``qpos``: trunk position, quat wxyz, joints in the MuJoCo model's order."""
@@ -295,11 +289,7 @@ class PyBulletBackend:
         pos_i, quat_i, lin_i = frames.link_to_inertial(
             pos, quat, lin, ang, self._inertial_pos[ids], self._inertial_quat[ids]
         )
-        orn = frames.wxyz_to_xyzw(quat_i)
-        for row, i in enumerate(ids):
-            w = self.worlds[i]
-            w.p.resetBasePositionAndOrientation(w.robot, pos_i[row], orn[row], physicsClientId=w.cid)
-            w.p.resetBaseVelocity(w.robot, lin_i[row], ang[row], physicsClientId=w.cid)
+        self._group.set_root(ids, pos_i, frames.wxyz_to_xyzw(quat_i), lin_i, ang)
         self._invalidate()
 
     def set_dof_state(self, pos, vel, env_ids=None) -> None:
@@ -307,22 +297,31 @@ class PyBulletBackend:
         ids = self._ids(env_ids)
         q = self._np(pos, (len(ids), schema.NUM_JOINTS), "dof pos")
         qd = self._np(vel, (len(ids), schema.NUM_JOINTS), "dof vel")
-        for row, i in enumerate(ids):
-            w = self.worlds[i]
-            w.p.resetJointStatesMultiDof(
-                w.robot, w.joints, [[v] for v in q[row]], [[v] for v in qd[row]], physicsClientId=w.cid
-            )
+        self._group.set_dof(ids, q, qd)
         self._q[ids], self._qd[ids] = q, qd
         self._invalidate()
 
     def close(self) -> None:
-        """Disconnect every PyBullet client and remove the temporary URDFs."""
-        for w in self.worlds:
-            w.close()
-        self._tmpdir.cleanup()
+        """Disconnect every PyBullet client (and stop the workers), remove the temporary URDFs."""
+        group = self.__dict__.pop("_group", None)
+        if group is not None:
+            group.close()
+            self._tmpdir.cleanup()
 
     def __del__(self):  # clients are process-global in PyBullet: free them with the backend
         try:
             self.close()
         except Exception:  # noqa: BLE001 - interpreter shutdown
             pass
+
+
+def _workers(workers: int | None, num_envs: int) -> int:
+    """Worker processes: the argument, else ``REWARDSPEC_PYBULLET_WORKERS`` (default 0 = this process)."""
+    if workers is None:
+        env = os.environ.get("REWARDSPEC_PYBULLET_WORKERS", "0")
+        if not env.isdigit():
+            raise BackendError(f"REWARDSPEC_PYBULLET_WORKERS must be a non-negative integer, got {env!r}")
+        workers = int(env)
+    if int(workers) < 0:
+        raise BackendError(f"pybullet: workers must be >= 0, got {workers}")
+    return min(int(workers), num_envs) if workers > 1 else 0

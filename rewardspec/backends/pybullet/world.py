@@ -82,7 +82,7 @@ class World:
         if self.cid < 0:
             raise RuntimeError("pybullet: could not open a DIRECT physics client")
         self._urdf_text = urdf_text  # the text of urdf_path, patched when a CoM offset needs a new copy
-        self._tmp = os.path.join(tmpdir, f"a1_env{self.cid}.urdf")
+        self._tmp = os.path.join(tmpdir, f"a1_{os.getpid()}_{self.cid}.urdf")  # unique across worker processes
         self._joint_names = tuple(joint_names)
         self._foot_links = tuple(foot_links)
         self.pd_plugin = p.loadPlugin("pdControlPlugin", physicsClientId=self.cid)
