@@ -36,6 +36,7 @@ from rewardspec import state as schema
 DEFAULT_BACKENDS = ("mjx", "torch_mujoco", "pybullet")
 REFERENCE_ORDER = ("torch_mujoco", "mjx", "pybullet")
 CONTROL_HISTORY = ("torques", "actions", "last_actions")  # not part of a set state: skipped in check 1
+CONTACT_FORCE_N = 1.0  # an engine contact counts when its normal force exceeds this (the schema's threshold)
 
 STATE_TOL = {"mjx": 1e-5, "pybullet": 1e-4, "torch_mujoco": 1e-5}
 """Check 1: max abs error of every field against the reference."""
@@ -225,14 +226,13 @@ def check_rollout(make, spec, names, reference: str, n: int, seconds: float) -> 
             b.step(actions[t])
             frames.append({k: to_numpy(v) for k, v in b.state().items()})
             if hasattr(b, "engine_feet"):  # PyBullet: its own contact forces vs the geometric foot_contact
-                agree.append((b.engine_feet()[1] > 1.0) == (frames[-1]["foot_contact"] > 0.5))
+                agree.append((b.engine_feet()[1] > CONTACT_FORCE_N) == (frames[-1]["foot_contact"] > 0.5))
         traces[name] = {k: np.stack([f[k] for f in frames]) for k in frames[0]}
         extra[name] = {"nonfinite_resets": int(b.num_nonfinite_resets), "steps": steps, "envs": n}
         if agree:
             extra[name]["engine_contact_agreement"] = float(np.mean(agree))
         if hasattr(b, "close"):
             b.close()
-    tol = {name: None for name in names}
     table = {}
     for name in names:
         if name == reference:
@@ -241,7 +241,7 @@ def check_rollout(make, spec, names, reference: str, n: int, seconds: float) -> 
         for key in traces[reference]:
             err = field_error(key, traces[name][key], traces[reference][key])
             final = field_error(key, traces[name][key][-1], traces[reference][key][-1])
-            limit = ROLLOUT_TOL.get(key) if name in ROLLOUT_ASSERTED else tol[name]
+            limit = ROLLOUT_TOL.get(key) if name in ROLLOUT_ASSERTED else None  # PyBullet: measured only
             rows[key] = {"err": err, "final": final, "tol": limit, "ok": limit is None or err <= limit}
         table[name] = rows
     return {"table": table, "runs": extra}
