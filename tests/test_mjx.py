@@ -335,10 +335,10 @@ def test_random_pushes_set_the_trunk_xy_velocity_on_schedule(backend):
     assert core.push_every == 2
     push_step = jax.jit(jax.vmap(core.step_one))  # the physics step alone (no auto-reset branch to compile)
     backend.reset()
-    a = jnp.zeros((N, 12), jnp.float32)
+    a = jax.device_put(jnp.zeros((N, 12), jnp.float32), backend.device)  # committed, like the backend's inputs
     st = backend.env_state
     for count in (1, 2):
-        st = st._replace(step_count=jnp.full((N,), count, jnp.int32))
+        st = st._replace(step_count=jax.device_put(jnp.full((N,), count, jnp.int32), backend.device))
         pushed, plain = push_step(st, a), backend.jit_step(st, a)
         dv = np.abs(np.asarray(pushed.data.qvel) - np.asarray(plain.data.qvel)).max()
         assert (dv == 0.0) if count == 1 else (dv > 1e-2), (count, dv)
@@ -358,15 +358,17 @@ def test_dlpack_hand_over_to_torch_and_torch_actions(backend):
     np.testing.assert_array_equal(t.numpy(), np.asarray(s["dof_pos"]))
     backend.step(torch.full((N, 12), 0.25))
     np.testing.assert_allclose(np.asarray(backend.state()["actions"]), 0.25)
+    assert backend.jit_step._cache_size() == 1  # torch, numpy and JAX actions share one executable
 
 
 def test_functional_core_is_pure_and_matches_the_stateful_backend(backend):
     backend.reset()
     start = backend.env_state
-    a = jnp.full((N, 12), 0.1, jnp.float32)
+    a = jax.device_put(jnp.full((N, 12), 0.1, jnp.float32), backend.device)
     _, step_fn, observe_fn = backend.functional()
     assert observe_fn == backend.core.observe
     pure = backend.jit_step(start, a)  # the same compiled function the backend uses
+    assert backend.jit_step._cache_size() == 1
     backend.step(np.full((N, 12), 0.1, np.float32))
     np.testing.assert_array_equal(np.asarray(pure.data.qpos), np.asarray(backend.env_state.data.qpos))
     np.testing.assert_array_equal(np.asarray(start.actions), 0.0)  # the input state is untouched

@@ -81,7 +81,10 @@ class MjxBackend:
         self._rng = np.random.default_rng(seed)
         donate = (0,) if self.device.platform != "cpu" else ()  # CPU XLA cannot donate buffers
         self.jit_step = jax.jit(self.core.step, donate_argnums=donate)
-        """Pure ``(MjxEnvState, actions (N, 12)) -> MjxEnvState``, jitted (auto-resets non-finite envs)."""
+        """Pure ``(MjxEnvState, actions (N, 12)) -> MjxEnvState``, jitted (auto-resets non-finite envs).
+
+        Pass actions placed with ``jax.device_put(a, backend.device)`` (or DLPack from
+        torch): an uncommitted array compiles a second executable."""
         self._jit_init = jax.jit(self.core.init)
         self._jit_apply_reset = jax.jit(self.core.apply_reset, donate_argnums=donate)
         self._jit_reset = jax.jit(self.core.reset, donate_argnums=donate)
@@ -261,5 +264,5 @@ class MjxBackend:
         a = jnp.asarray(actions, jnp.float32)
         if a.shape != (self.num_envs, NUM_JOINTS):
             raise BackendError(f"mjx: actions must have shape ({self.num_envs}, {NUM_JOINTS}), got {a.shape}")
-        return jax.device_put(a, self.device)
+        return jax.device_put(a, self.device)  # committed, as DLPack arrays are: one jit_step executable
 
