@@ -12,7 +12,9 @@ Loops, all on the same model, batch and start state:
 * ``stateful``: ``backend.step`` + ``backend.state()`` + jitted reward (what the torch trainer calls);
 * ``reset_numpy`` / ``reset_jax``: ``backend.reset`` of 2 % of the envs with each sampler.
 
-Prints one JSON line per (terrain, solver iterations, batch) and a table (best of ``--repeats``).
+Every loop starts from the same state (the backend's reset; the raw loop holds the PD
+torques of that pose fixed); loops alternate ``--repeats`` times and the best run counts.
+Prints one JSON line per (terrain, solver iterations, batch) and a table.
 The repo-wide comparison of all backends is ``bench/backends.py``.
 """
 
@@ -24,18 +26,16 @@ import json
 import time
 
 
-def _timed(fn, sync, steps: int, repeats: int) -> float:
-    """Best seconds per call of ``fn`` over ``repeats`` runs of ``steps`` calls."""
-    fn()
+def _timed(fn, sync, steps: int, restart=None) -> float:
+    """Seconds per call of ``fn`` over ``steps`` calls, after ``restart()`` (the common start state)."""
+    if restart is not None:
+        restart()
     sync()
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            fn()
-        sync()
-        best = min(best, (time.perf_counter() - t0) / steps)
-    return best
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        fn()
+    sync()
+    return (time.perf_counter() - t0) / steps
 
 
 def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=None, ls_iterations=None) -> dict:
@@ -46,6 +46,7 @@ def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=
     from mujoco import mjx
 
     import rewardspec
+    from rewardspec.backends import _common
     from rewardspec.backends.mjx import make
 
     t0 = time.perf_counter()
@@ -63,8 +64,21 @@ def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=
 
     fused = jax.jit(fused_fn)
     reward = jax.jit(compiled.reward)
-    copy = jax.tree_util.tree_map(jnp.copy, b.env_state)  # the backend donates its own state on accelerators
-    hold = {"d": copy.data, "s": jax.tree_util.tree_map(jnp.copy, copy), "r": None}
+    def copy(tree):  # the backend donates its own state on accelerators: loops start from copies
+        return jax.tree_util.tree_map(jnp.copy, tree)
+
+    start = copy(b.env_state)
+    q0 = b.core.default_dof_pos[None]
+    # raw loop controls: the PD torques that hold the start pose, fixed (no PD law in the loop)
+    tau0 = jax.vmap(lambda d, f: _common.pd_torques(
+        jnp, jnp.zeros((1, 12)), d.qpos[b.layout.qpos_idx][None], d.qvel[b.layout.qvel_idx][None], q0,
+        spec.control, f[None])[0])(start.data, start.env_factors)
+    start_raw = start.data.replace(ctrl=start.data.ctrl.at[:, b.layout.act_idx].set(tau0))
+    hold = {}
+
+    def restart():
+        hold["d"], hold["s"], hold["r"] = copy(start_raw), copy(start), None
+        b.env_state = copy(start)
 
     def run_raw():
         hold["d"] = raw(hold["d"])
@@ -82,14 +96,22 @@ def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=
     def sync():
         jax.block_until_ready((hold, b.env_state))
 
-    ids = np.arange(0, batch, 50)
+    loops = {"raw": run_raw, "step": run_step, "fused": run_fused, "stateful": run_stateful}
+    for fn in loops.values():  # compile and warm up every loop
+        _timed(fn, sync, 2, restart)
+    best = dict.fromkeys(loops, float("inf"))
+    for _ in range(repeats):  # interleaved, each from the same start state; the best run counts
+        for name, fn in loops.items():
+            best[name] = min(best[name], _timed(fn, sync, steps, restart))
     opt = b.mj_model.opt
     out = {"batch": batch, "terrain": spec.terrain.type, "solver": f"{opt.iterations}/{opt.ls_iterations}"}
-    for name, fn in (("raw", run_raw), ("step", run_step), ("fused", run_fused), ("stateful", run_stateful)):
-        out[f"{name}_steps_per_s"] = round(batch / _timed(fn, sync, steps, repeats), 1)
+    for name, sec in best.items():
+        out[f"{name}_steps_per_s"] = round(batch / sec, 1)
+    ids = np.arange(0, batch, 50)
     for sampler in ("numpy", "jax"):
         b.sampler = sampler
-        out[f"reset_{sampler}_ms"] = round(1e3 * _timed(lambda: b.reset(ids), sync, 10, repeats), 2)
+        b.reset(ids)  # compile
+        out[f"reset_{sampler}_ms"] = round(1e3 * min(_timed(lambda: b.reset(ids), sync, 10) for _ in range(repeats)), 2)
     out["fused_over_raw"] = round(out["fused_steps_per_s"] / out["raw_steps_per_s"], 3)
     out["setup_s"] = round(time.perf_counter() - t0, 1)
     out["device"] = f"{b.device.platform}:{getattr(b.device, 'device_kind', '')}"
