@@ -125,7 +125,7 @@ def main(argv=None) -> int:
     p.add_argument("--spec", default="specs/plain.yaml")
     p.add_argument("--batch", default="1024,4096,8192", help="comma-separated env counts")
     p.add_argument("--terrain", default="plane", help="comma-separated: plane, pit_stairs")
-    p.add_argument("--solver", default="default", help="comma-separated ITER/LS_ITER pairs ('default' = 100/50)")
+    p.add_argument("--solver", default="default", help="comma-separated ITER/LS_ITER pairs ('default' = 100/8)")
     p.add_argument("--steps", type=int, default=50)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--device", default=None)

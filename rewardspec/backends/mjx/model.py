@@ -4,7 +4,7 @@ The robot and terrain come from :func:`rewardspec.robot.a1.build_spec` (the one
 description every backend uses, feet-only contacts).  MJX adds only what MJX
 needs: ``max_contact_points`` (MJX evaluates every foot/terrain pair each step;
 only the most penetrating ones enter the constraint solver, so a 10-level pit
-costs about as much as a plane) and, optionally, fewer solver iterations.
+costs about as much as a plane) and a short line search (:data:`LS_ITERATIONS`).
 
 Randomisation (RMA env factors) is applied as Playground's ``domain_randomize``
 does: a few model fields become per-env arrays.  :func:`randomized_model` builds
@@ -29,6 +29,9 @@ if TYPE_CHECKING:  # jax / mujoco are imported lazily
 CONTACTS_PER_FOOT = 3
 """Foot/terrain contacts kept per foot after MJX's collision pass (a sphere on a stair corner touches 3 boxes)."""
 
+LS_ITERATIONS = 8
+"""MJX's default line-search iterations (see :func:`build_mj_model`: as exact as 50 here, ~2x faster)."""
+
 RANDOMIZED_FIELDS = ("geom_friction", "body_mass", "body_ipos")
 """The model fields that carry a leading env axis in :func:`batched_model`."""
 
@@ -52,19 +55,20 @@ class Layout:
 def build_mj_model(spec, *, solver_iterations: int | None = None, ls_iterations: int | None = None):
     """The MuJoCo ``MjModel`` MJX runs: the shared A1 on ``spec.terrain`` with ``spec.control.sim_dt``.
 
-    ``solver_iterations`` / ``ls_iterations`` override MuJoCo's defaults (100 / 50)
-    when given; MJX's Newton solver stops early on convergence either way (its
-    line search, under ``vmap``, runs all ``ls_iterations``).  Measured against
-    MuJoCo C over a 1 s random-action rollout (plain.yaml, CPU): defaults
-    ``|dqpos|`` 6e-7; 4 / 8: 5e-4; 2 / 4: 6e-2 — keep the defaults unless speed
-    matters more than agreement with the CPU backends.
+    ``solver_iterations`` (default: MuJoCo's 100) caps the Newton iterations;
+    under ``vmap`` the solver loops until the *slowest* env converges.
+    ``ls_iterations`` (default :data:`LS_ITERATIONS`, MuJoCo's is 50) is the line
+    search, which MJX runs as a scan: every env pays for every iteration, so it
+    sets the cost.  Measured (plain.yaml, CPU, 64 envs; 1 s random-action rollout
+    vs MuJoCo C at 100 / 50): 100 / 50: 1.6k env steps/s; 100 / 10: 3.7k; 100 / 4..10:
+    the same ``|dqpos|`` 4.6e-7 as 100 / 50.  Fewer Newton iterations cost accuracy:
+    4 / 8: 5e-4; 2 / 4: 6e-2.
     """
     mj_spec = a1.build_spec(spec.terrain, contacts="feet", control=spec.control)
     mj_spec.add_numeric(name="max_contact_points", data=[CONTACTS_PER_FOOT * len(a1.FOOT_GEOMS)])
     if solver_iterations is not None:
         mj_spec.option.iterations = int(solver_iterations)
-    if ls_iterations is not None:
-        mj_spec.option.ls_iterations = int(ls_iterations)
+    mj_spec.option.ls_iterations = int(LS_ITERATIONS if ls_iterations is None else ls_iterations)
     return mj_spec.compile()
 
 
