@@ -108,7 +108,7 @@ def format_table(result: dict) -> str:
     def fmt(v):
         if v is None:
             return "-"
-        return f"{v:.4f}" if isinstance(v, float) else str(v)
+        return f"{v + 0.0:.4f}" if isinstance(v, float) else str(v)  # + 0.0 turns -0.0 into 0.0
 
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {fmt(v)}" for k, v in rows)
