@@ -108,6 +108,8 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
                   f"rank(s), iterations {runner.iteration} -> {cfg.iterations}, run dir {cfg.run_dir}", flush=True)
         metrics = runner.learn()
         metrics["iteration"] = runner.iteration
+        if dist.world_size > 1:  # no rank may close its links while a peer still finishes the last collective
+            torch.distributed.barrier()
         return metrics
     finally:
         shutdown(dist)

@@ -230,7 +230,7 @@ def test_ddp_two_gloo_processes(spec_path, tmp_path):
            "--iterations", "2", "--run-dir", str(run), "--quiet", *sum((["--set", s] for s in SMALL), [])]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     res = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.returncode == 0, res.stderr[-8000:]
     assert [int(r["steps"]) for r in rows(run)] == [2 * 4 * 24, 2 * 2 * 4 * 24]  # both ranks' envs count
     assert checkpoint.load(os.path.join(run, "checkpoints", "latest.pt"))["iteration"] == 2
 
