@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# One device call of GPU work (H100/H200): install carried wheels, then run the steps named in $STEPS.
+# One device call of GPU work (H100/H200): install the carried wheels (made by scripts/gpu_wheels.sh), then run
+# the steps named in $STEPS.
 # Each step writes into $OUT (logs, JSON, a tarball of the run dir).  Used by the lead through the device
 # tool; reproducible anywhere with a CUDA JAX + torch:   STEPS="bench train_plain" bash scripts/gpu_session.sh
 set -uo pipefail

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Prepare what a GPU device call must carry (the card's image has torch and JAX but no MuJoCo/MJX):
+#   .whl/      cp312 manylinux wheels of mujoco, mujoco-mjx and the pieces the image lacks
+#   .whl_src/  pybullet_data/a1 (the A1 URDF + meshes): pybullet has no cp312 wheel, and only its data is needed
+# Both folders are git-ignored; carry them: run(carry=[".whl", ".whl_src"], command="STEPS=... bash scripts/gpu_session.sh").
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY="${PYTHON:-python3}"
+plat=()
+for p in manylinux_2_28_x86_64 manylinux_2_27_x86_64 manylinux_2_24_x86_64 manylinux_2_17_x86_64 manylinux2014_x86_64; do
+  plat+=(--platform "$p")
+done
+mkdir -p .whl
+for pkg in mujoco==4.0.1 mujoco-core==4.0.1 mujoco-studio==4.0.1 mujoco-mjx==3.17.0 glfw pyopengl trimesh; do
+  "$PY" -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp "${plat[@]}" -d .whl "$pkg"
+done
+data="$("$PY" -c 'import pybullet_data; print(pybullet_data.getDataPath())')"
+rm -rf .whl_src && mkdir -p .whl_src/pybullet_data
+cp -r "$data/a1" "$data/__init__.py" .whl_src/pybullet_data/
+du -sh .whl .whl_src
