@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # One device call of GPU work (H100/H200): install the carried wheels (made by scripts/gpu_wheels.sh), then run
-# the steps named in $STEPS.
+# the steps named in $STEPS.  To resume, put the run tarball a previous call returned at runs/<spec>-teacher.tgz
+# (runs/ is git-ignored: add "runs" to the call's carry).
 # Each step writes into $OUT (logs, JSON, a tarball of the run dir).  Used by the lead through the device
 # tool; reproducible anywhere with a CUDA JAX + torch:   STEPS="bench train_plain" bash scripts/gpu_session.sh
 set -uo pipefail
