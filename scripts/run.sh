@@ -5,12 +5,8 @@
 #   MINUTES=60 SPEC=specs/stairs.yaml bash scripts/run.sh   # on a GPU machine
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if [ -z "${VIRTUAL_ENV:-}" ]; then
-  python3 -m venv .venv
-  . .venv/bin/activate
-fi
-python -m pip install -q torch==2.13.0 || python -m pip install -q torch   # CPU wheel where it is on disk
-python -m pip install -q -e .
+bash scripts/setup.sh
+. .venv/bin/activate
 export XLA_FLAGS="${XLA_FLAGS:-} --xla_cpu_enable_concurrency_optimized_scheduler=false"
 SPEC="${SPEC:-specs/plain.yaml}"
 MINUTES="${MINUTES:-3}"

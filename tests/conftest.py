@@ -7,7 +7,7 @@ os.environ["XLA_FLAGS"] = (
     os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_concurrency_optimized_scheduler=false"
 )
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-os.environ.setdefault("MUJOCO_GL", "osmesa")  # headless CPU rendering; scripts/test.sh installs libosmesa6
+os.environ.setdefault("MUJOCO_GL", "osmesa")  # headless CPU rendering; scripts/setup.sh installs libosmesa6
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 _CACHE = ROOT / ".jax_cache"
@@ -19,3 +19,9 @@ try:  # the persistent cache keeps repeated MJX compiles out of the suite's wall
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 except ImportError:  # pragma: no cover - jax is a hard dependency, but keep collection readable
     pass
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """No tests collected (exit 5) is a failure here: CI must never pass on an empty run."""
+    if exitstatus == 5:
+        session.exitstatus = 1
