@@ -297,15 +297,12 @@ def main(argv=None) -> int:
     p.add_argument("--json", metavar="FILE", help="also write all measurements to FILE")
     args = p.parse_args(argv)
     import rewardspec
-    from rewardspec.backends import BACKENDS, BackendError
+    from rewardspec.backends import BackendError, parse_names
 
-    names = [n.strip() for n in args.backend.split(",") if n.strip()]
-    bad = [n for n in names if n not in BACKENDS]
-    if bad or not names:
-        print(
-            f"error: --backend: unknown {', '.join(bad) or '(none)'}; choose from {', '.join(BACKENDS)}",
-            file=sys.stderr,
-        )
+    try:
+        names = parse_names(args.backend, "--backend")
+    except BackendError as e:
+        print(f"error: {e}", file=sys.stderr)
         return 2
     try:
         batches = None if args.batch is None else [int(b) for b in args.batch.split(",")]

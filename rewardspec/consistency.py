@@ -364,7 +364,7 @@ def format_report(report: dict) -> str:
 
 def main(argv=None) -> int:
     """``rewardspec consistency SPEC [--backends a,b,c] [--json FILE] ...``; 0 when every tolerance holds."""
-    from rewardspec.backends import BACKENDS
+    from rewardspec.backends import BackendError, parse_names
 
     p = argparse.ArgumentParser(prog="rewardspec consistency", description=__doc__.split("\n\n")[0])
     p.add_argument("spec", help="path of the YAML spec")
@@ -375,13 +375,10 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=60, help="robustness steps per backend (default 60)")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
-    names = [n.strip() for n in args.backends.split(",") if n.strip()]
-    unknown = [n for n in names if n not in BACKENDS]
-    if unknown or not names:
-        print(
-            f"error: --backends: unknown {', '.join(unknown) or '(none given)'}; choose from {', '.join(BACKENDS)}",
-            file=sys.stderr,
-        )
+    try:
+        names = parse_names(args.backends, "--backends")
+    except BackendError as e:
+        print(f"error: {e}", file=sys.stderr)
         return 2
     if args.num_envs < 2:
         print(f"error: --num-envs must be >= 2, got {args.num_envs}", file=sys.stderr)

@@ -20,6 +20,15 @@ class BackendError(ValueError):
     """A backend was asked for something it cannot do (unknown name, bad argument)."""
 
 
+def parse_names(text: str, flag: str = "--backends") -> list[str]:
+    """Backend names from a comma-separated flag value; ``BackendError`` naming ``flag`` if any is unknown."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in BACKENDS]
+    if unknown or not names:
+        raise BackendError(f"{flag}: unknown {', '.join(unknown) or '(none given)'}; choose from {', '.join(BACKENDS)}")
+    return names
+
+
 def make(name: str, spec, num_envs: int, seed: int = 0, device=None):
     """Build a batched backend ``name`` for ``spec`` with ``num_envs`` envs."""
     if name not in BACKENDS:
