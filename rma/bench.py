@@ -1,15 +1,19 @@
-"""Trainer throughput, side by side in one process: raw backend loop vs RMAEnv vs full PPO iterations.
+"""Trainer throughput, side by side in one process: raw backend loop, env steps, collection, whole iterations.
 
     python -m rma.bench --backend mjx --spec specs/plain.yaml --num-envs 4096 --steps 200 --iterations 5
 
 Prints (and with ``--json`` writes) env steps/s of
 
-* ``backend``: ``backend.step(a)`` + ``backend.state()`` with fixed actions (the engine plus the schema);
-* ``env``: :meth:`rma.env.RMAEnv.step` (adds the compiled reward, terminations, resets, observations);
-* ``train``: whole teacher iterations (policy inference, env, PPO update) as ``rma train`` runs them,
+* ``backend``: ``backend.step(a)`` + ``backend.state()`` with fixed actions (the engine plus the schema;
+  on MJX the jitted step and observe, the raw ceiling of this model and batch);
+* ``env``: :meth:`rma.env.RMAEnv.step` (adds the task layer: reward, terminations, resets, observations;
+  on MJX on an accelerator one fused JAX call per step);
+* ``collect``: the teacher's PPO rollouts without the update (on MJX on an accelerator, one JAX
+  program per rollout with the policy inside);
+* ``train``: whole teacher iterations (collection and PPO update) as ``rma train`` runs them,
 
-and the ratios ``env/backend`` and ``train/backend``.  Each phase is warmed up
-first (JIT compiles excluded) and timed to a device synchronisation.
+and their ratios to ``backend``.  Each phase is warmed up first (JIT compiles excluded, and
+reported as ``first_iteration_s``) and timed to a device synchronisation.
 """
 
 from __future__ import annotations
@@ -29,24 +33,24 @@ from rma.logger import RunLogger
 
 
 def _sync(env) -> None:
-    """Wait for the device: read one number of the backend state and of torch."""
-    float(env._to_torch(env.backend.state()["base_pos"]).sum())
+    """Wait for the device: read one number of torch's current stream and of the backend."""
     if env.device.type == "cuda":
         torch.cuda.synchronize(env.device)
+    float(env.factors().sum())
 
 
 def bench(backend: str, spec_path: str, num_envs: int, steps: int, iterations: int, device: str,
           overrides: list[str]) -> dict:
-    """Measure the three loops; returns a dict of steps/s and ratios."""
+    """Measure the four loops; returns a dict of steps/s and ratios."""
     from rma.runner import TeacherRunner
 
     cfg = apply_overrides(TrainConfig(backend=backend, spec=spec_path, num_envs=num_envs, device=device), overrides)
     set_torch_threads(cfg.torch_threads, device)
     spec, compiled = load_spec(spec_path)
     env = make_env(backend, spec, compiled, num_envs, cfg.seed, device, cfg.env)
-    env.reset()
     actions = torch.zeros(num_envs, 12, device=env.device)
-    out = {"backend": backend, "spec": spec_path, "num_envs": num_envs, "device": str(env.device)}
+    out = {"backend": backend, "spec": spec_path, "num_envs": num_envs, "device": str(env.device),
+           "fused": env.fused}
     if env.device.type == "cuda":
         out["card"] = torch.cuda.get_device_name(env.device)
 
@@ -69,9 +73,13 @@ def bench(backend: str, spec_path: str, num_envs: int, steps: int, iterations: i
     out["env_steps_per_s"] = num_envs * steps / timed(lambda: env.step(actions), steps)
     runner = TeacherRunner(cfg, env, Dist(), RunLogger("", enabled=False), time.time())
     per_iter = num_envs * cfg.ppo.num_steps_per_env
+    t0 = time.perf_counter()
+    runner.train_iteration()
+    out["first_iteration_s"] = time.perf_counter() - t0
+    out["collect_steps_per_s"] = per_iter * iterations / timed(runner.collect, iterations)
     out["train_steps_per_s"] = per_iter * iterations / timed(runner.train_iteration, iterations)
-    out["env_over_backend"] = out["env_steps_per_s"] / out["backend_steps_per_s"]
-    out["train_over_backend"] = out["train_steps_per_s"] / out["backend_steps_per_s"]
+    for phase in ("env", "collect", "train"):
+        out[f"{phase}_over_backend"] = out[f"{phase}_steps_per_s"] / out["backend_steps_per_s"]
     return out
 
 

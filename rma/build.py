@@ -26,8 +26,12 @@ def load_spec(path: str):
         raise RMAError(str(exc)) from None
 
 
-def make_env(backend_name: str, spec, compiled, num_envs: int, seed: int, device: str, cfg: EnvConfig):
-    """Build ``backend_name`` for ``spec`` and wrap it in an :class:`RMAEnv` on ``device``."""
+def make_env(backend_name: str, spec, compiled, num_envs: int, seed: int, device: str, cfg: EnvConfig,
+             history_len: int = 0, fused: bool | None = None):
+    """Build ``backend_name`` for ``spec`` and wrap it in an :class:`RMAEnv` on ``device``.
+
+    ``history_len`` > 0 keeps the student's observation history; ``fused`` forces the driver
+    (default: fused for MJX on an accelerator)."""
     from rewardspec.backends import BackendError, make
     from rma.env import RMAEnv
 
@@ -40,4 +44,4 @@ def make_env(backend_name: str, spec, compiled, num_envs: int, seed: int, device
         backend = make(backend_name, spec, num_envs, seed=seed, device=device)
     except BackendError as exc:
         raise RMAError(f"backend {backend_name}: {exc}") from None
-    return RMAEnv(backend, compiled, cfg, device=device, seed=seed)
+    return RMAEnv(backend, compiled, cfg, device=device, seed=seed, history_len=history_len, fused=fused)

@@ -1,35 +1,32 @@
-"""RMAEnv: a backend plus a compiled spec, as a vectorised RL environment in torch.
+"""RMAEnv: a backend plus a compiled spec as a vectorised RL environment, as torch tensors.
 
-Observation x_t with a_{t-1} (legged_gym scales, ``env.*`` in the config)::
+What an episode means (observation, commands, reward x dt, terminations vs time-outs, auto-reset,
+curriculum, env factors) is :mod:`rewardspec.task`; this module only drives it:
 
-    [projected_gravity (3), base_ang_vel * 0.25 (3), commands * commands_scale (C),
-     (dof_pos - default_dof_pos) * 1 (12), dof_vel * 0.05 (12), last actions (12)]
+* **step by step** (:class:`StepwiseDriver`): the task over torch, a backend call per operation —
+  every backend, and MJX on the CPU;
+* **fused** (:class:`rma.fused.FusedDriver`): MJX on an accelerator, the whole policy step in one
+  jitted JAX call whose outputs reach torch by DLPack (and, for PPO, whole rollouts: see
+  :mod:`rma.fused`).
 
-Rewards follow legged_gym: each compiled term is already multiplied by its
-spec scale; the env multiplies by the policy step ``dt`` (so a scale means
-"per second"), sums them, and keeps per-term episode sums.  Episodes end on
-any spec termination (a fall) or after ``spec.episode_s`` (a time-out, which
-PPO bootstraps).  Commands are drawn uniformly in their ranges at reset and
-every ``resample_s``.  On ``pit_stairs`` the curriculum moves each env's
-``backend.spawn_level``: promoted after climbing ``promote_levels`` (2) above
-its spawn, demoted after falling without climbing a level (legged_gym).
-The env keeps the last ``history_len`` observations for the RMA student.
+Both yield the same :class:`~rewardspec.task.StepOut` fields (tested equal on MJX-on-CPU).  The
+env keeps the last ``history_len`` observations for the RMA student in a ring buffer that is
+filled only when ``history_len > 0`` (the teacher never reads it).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
 
+from rewardspec.task import Task, TaskError, episode_reset, episode_step
+from rewardspec.task.engines import BackendEngine
 from rma.config import EnvConfig
 from rma.errors import RMAError
 from rma.metrics import EpisodeStats
-from rma.mjx_fast import MaskReset
 
 NUM_ACTIONS = 12
-_AXES = {"x": 0, "y": 1, "z": 2}
 
 
 @dataclass
@@ -38,218 +35,207 @@ class Step:
 
     obs: torch.Tensor  # next observation (raw, un-normalised); after a reset, the new episode's first
     factors: torch.Tensor  # privileged env factors e_t (N, 19)
-    rewards: torch.Tensor  # sum of the terms * dt
-    dones: torch.Tensor  # bool: episode ended (fall or time-out)
+    rewards: torch.Tensor  # sum of the terms * dt (0 where not valid)
+    dones: torch.Tensor  # bool: episode ended (fall, time-out or non-finite)
     time_outs: torch.Tensor  # bool: ended by time-out only (bootstrapped by PPO)
+    valid: torch.Tensor  # bool: reward, state and observation finite (invalid samples never reach PPO)
+
+
+def make_task(compiled, cfg: EnvConfig) -> Task:
+    """The :class:`~rewardspec.task.Task` of ``compiled`` under the trainer's env settings."""
+    try:
+        return Task(compiled, obs_noise=cfg.noise_level if cfg.add_noise else 0.0, curriculum=cfg.curriculum,
+                    promote_levels=cfg.promote_levels, forward_axis=cfg.forward_axis, speed_command=cfg.speed_command)
+    except TaskError as exc:
+        raise RMAError(str(exc)) from None
+
+
+class StepwiseDriver:
+    """The task over torch and a stateful backend, one backend call per operation."""
+
+    def __init__(self, backend, task: Task, device, seed: int, uniform=None):
+        self.task, self.device = task, torch.device(device)
+        self.engine = BackendEngine(backend, self.device)
+        self.generator = torch.Generator(device=self.device).manual_seed(int(seed))
+        n, k = int(backend.num_envs), task.num_uniforms
+        self.uniform = uniform or (lambda: torch.rand((n, k), generator=self.generator, device=self.device))
+        self.ts = None
+
+    def reset(self):
+        """Every env fresh; ``(obs, factors)``."""
+        _, self.ts, obs, factors = episode_reset(self.task, torch, self.engine, None, self.uniform())
+        return obs, factors
+
+    def step(self, actions):
+        """One policy step; the :class:`~rewardspec.task.StepOut`."""
+        _, self.ts, out = episode_step(self.task, torch, self.engine, None, self.ts, actions, self.uniform())
+        return out
+
+    def state(self) -> dict:
+        """The canonical state after the last step's resets."""
+        return self.engine.state(None)
+
+    def hold_command(self, name: str, value: float) -> None:
+        """Hold command ``name`` at ``value`` in every episode (eval); call before :meth:`reset`."""
+        if name not in self.command_names:
+            raise RMAError(f"--command {name}: the spec's commands are {', '.join(self.command_names) or 'none'}")
+        i = self.command_names.index(name)
+        for task in {id(t): t for t in (self.task, self.driver.task)}.values():
+            task.command_ranges[i] = (float(value), float(value))
+
+    def rng_state(self):
+        """The driver's RNG state (for checkpoints)."""
+        return self.generator.get_state()
+
+    def set_rng_state(self, state) -> None:
+        """Restore :meth:`rng_state` output."""
+        self.generator.set_state(state)
 
 
 class RMAEnv:
-    """Vectorised env over ``backend`` (``rewardspec.backends.make``) and ``compiled`` (torch target)."""
+    """Vectorised env over ``backend`` (``rewardspec.backends.make``) and ``compiled`` (torch target).
 
-    def __init__(self, backend, compiled, cfg: EnvConfig, device="cpu", seed: int = 0):
-        from rewardspec.backends import to_torch
+    ``history_len`` > 0 keeps that many observations for the student (:attr:`history`);
+    ``fused`` picks the driver (default: fused for MJX on an accelerator).
+    """
 
-        self._to_torch = to_torch
+    def __init__(self, backend, compiled, cfg: EnvConfig, device="cpu", seed: int = 0, history_len: int = 0,
+                 fused: bool | None = None):
+        from rma import fused as fused_mod
+
         self.backend, self.compiled, self.cfg = backend, compiled, cfg
         self.spec = compiled.spec
         self.device = torch.device(device)
         self.num_envs = int(backend.num_envs)
-        self.dt = float(self.spec.control.dt)
-        self.max_episode_length = int(math.ceil(self.spec.episode_s / self.dt))
-        self.command_names = list(self.spec.commands)
-        self.term_names = [n for n, t in self.spec.rewards.items() if t.scale != 0]  # compiled terms only
-        if cfg.forward_axis not in _AXES:
-            raise RMAError(f"env.forward_axis {cfg.forward_axis!r}: choose x, y or z")
-        self.forward_index = _AXES[cfg.forward_axis]
-        self.speed_command = cfg.speed_command or (self.command_names[0] if self.command_names else "")
-        if self.speed_command and self.speed_command not in self.command_names:
-            raise RMAError(f"env.speed_command {self.speed_command!r}: the spec's commands are "
-                           f"{', '.join(self.command_names) or 'none'}")
-        terrain = self.spec.terrain
-        self.curriculum = cfg.curriculum and terrain.type == "pit_stairs" and terrain.curriculum
-        self.num_levels = int(terrain.num_levels) if terrain.type == "pit_stairs" else 0
-        self.generator = torch.Generator(device=self.device).manual_seed(int(seed))
-
-        n, dev = self.num_envs, self.device
-        lo_hi = [self.spec.commands[c].range for c in self.command_names]
-        self.cmd_lo = torch.tensor([r[0] for r in lo_hi], device=dev)
-        self.cmd_hi = torch.tensor([r[1] for r in lo_hi], device=dev)
-        self.resample_steps = torch.tensor(
-            [max(1, round(self.spec.commands[c].resample_s / self.dt)) for c in self.command_names],
-            device=dev, dtype=torch.long)
-        self.commands = torch.zeros(n, len(self.command_names), device=dev)
-        self.actions = torch.zeros(n, NUM_ACTIONS, device=dev)
-        self.episode_length = torch.zeros(n, device=dev, dtype=torch.long)
-        self.episode_reward = torch.zeros(n, device=dev)
-        self.episode_terms = torch.zeros(n, len(self.term_names), device=dev)
-        self.episode_max_level = torch.zeros(n, device=dev)
-        self.obs_dim = 3 + 3 + len(self.command_names) + 12 + 12 + NUM_ACTIONS
-        self.factor_dim = int(self._own(backend.env_factors).shape[-1])
-        self.history = torch.zeros(n, cfg.history_len, self.obs_dim, device=dev)
-        self.stats = EpisodeStats(n, self.term_names, dev)
-        self._noise = self._noise_vector()
-        self.state: dict[str, torch.Tensor] = {}
+        self.task = make_task(compiled, cfg)
+        self.dt = self.task.dt
+        self.command_names, self.term_names = self.task.command_names, self.task.term_names
+        self.speed_command, self.curriculum = self.task.speed_command, self.task.curriculum
+        self.obs_dim, self.obs_layout = self.task.obs_dim, self.task.obs_layout
+        self.fused = fused_mod.FusedDriver.supported(backend, self.device) if fused is None else bool(fused)
+        if self.fused:
+            self.driver = fused_mod.FusedDriver(backend, cfg, self.device, seed)
+        else:
+            self.driver = StepwiseDriver(backend, self.task, self.device, seed)
+        self.factor_dim = int(backend.env_factors.shape[-1])
+        self.stats = EpisodeStats(self.num_envs, self.term_names, self.device)
+        self.history_len = int(history_len)
+        self._ring = torch.zeros(self.num_envs, 2 * self.history_len, self.obs_dim, device=self.device)
+        self._head = self.history_len - 1  # index of the newest observation in the ring's first half
+        self.nonfinite_terms = torch.zeros(len(self.term_names), device=self.device)
+        self.nonfinite_obs = torch.zeros(self.obs_dim, device=self.device)
         self.last_terms: dict[str, torch.Tensor] = {}
-        self._mask_reset = MaskReset(backend) if MaskReset.supported(backend, self.device) else None
+        self.num_levels = self.task.num_levels
+        self.obs: torch.Tensor | None = None  # the current observation (after the last step's resets)
+        self.episode_length = torch.zeros(self.num_envs, device=self.device)
+        self.commands = torch.zeros(self.num_envs, len(self.command_names), device=self.device)
 
     # ------------------------------------------------------------------ public API
     def reset(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Reset every env; returns the first observation and env factors."""
-        self.backend.reset(None)
-        self._clear(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
-        self.state = self._read_state()
-        obs = self._observe()
-        self.history[:, -1] = obs
-        return obs, self.factors()
-
-    def factors(self) -> torch.Tensor:
-        """Privileged env factors e_t (N, 19)."""
-        return self._own(self.backend.env_factors).float()
+        obs, factors = self.driver.reset()
+        self.obs = obs
+        self._ring.zero_()
+        self._push_history(obs)
+        self._sync_task_views()
+        return obs, factors
 
     def step(self, actions: torch.Tensor) -> Step:
         """Apply actions (N, 12) for one policy step; resets ended envs; returns a :class:`Step`."""
-        clip = self.spec.control.clip_actions
-        self.actions = actions.detach().clamp(-clip, clip)
-        self.backend.step(self.actions)
-        state = self._read_state()
-        self.episode_length += 1
-        commands = self._command_dict()
-        total, terms = self.compiled.reward(state, commands)
-        self.last_terms = terms  # scaled per-term values of this step (for plots)
-        rewards = total * self.dt  # legged_gym: scale * dt, so a scale is a rate per second
-        terminated, _ = self.compiled.terminations(state, commands)
-        terminated = terminated.bool()
-        timed_out = (self.episode_length >= self.max_episode_length) & ~terminated
-        dones = terminated | timed_out
-        self.episode_reward += rewards
-        self.episode_terms += torch.stack([terms[n] for n in self.term_names], dim=-1) * self.dt
-        level = state["terrain_level"]
-        self.episode_max_level = torch.maximum(self.episode_max_level, level)
-        speed = state["base_lin_vel"][:, self.forward_index]
-        track = (speed - commands[self.speed_command]).abs() if self.speed_command else None
-        self.stats.record_step(speed, track, level, state["height_interval"])
-        self.stats.record_episodes(dones, terminated, timed_out, self.episode_reward,
-                                   self.episode_length.float(), self.episode_terms)
-        if self._end_episodes(dones, terminated):
-            state = self._read_state()
-        self._resample_due_commands()
-        self.state = state
-        obs = self._observe()
-        self.history = torch.cat([self.history[:, 1:], obs[:, None]], dim=1)  # newest last
-        return Step(obs, self.factors(), rewards, dones, timed_out)
+        out = self.driver.step(actions.detach())
+        self.obs = out.obs
+        self.record(out)
+        if self.history_len:
+            self._ring.mul_(~out.done[:, None, None])  # a new episode starts with an empty history
+            self._push_history(out.obs)
+        self._sync_task_views()
+        if out.terms is not None:
+            self.last_terms = {n: out.terms[:, i] for i, n in enumerate(self.term_names)}
+        return Step(out.obs, out.factors, out.reward, out.done, out.time_out, ~out.invalid)
+
+    def record(self, out) -> None:
+        """Accumulate one step's ``(N, ...)`` (or a rollout's ``(T, N, ...)``) episode metrics and non-finite counts."""
+        level, interval = out.level, out.height_interval
+        if level.dim() == 2:  # a rollout: the highest level of each env over its steps
+            level, interval = level.amax(0), interval.amax(0)
+        self.stats.record_step(out.speed.reshape(-1), out.track_error.reshape(-1) if self.speed_command else None,
+                               level, interval)
+        t = len(self.term_names)
+        self.stats.record_episodes(out.done.reshape(-1), out.terminated.reshape(-1), out.time_out.reshape(-1),
+                                   out.ep_reward.reshape(-1), out.ep_length.reshape(-1), out.ep_terms.reshape(-1, t))
+        self.nonfinite_terms += out.bad_terms.reshape(-1, len(self.term_names)).sum(0)
+        self.nonfinite_obs += out.bad_obs_columns.reshape(-1, self.obs_dim).sum(0)
+
+    def read_nonfinite(self) -> dict[str, int]:
+        """Non-finite counts since the last read, by reward term and observation entry (one host read)."""
+        values = torch.cat([self.nonfinite_terms, self.nonfinite_obs]).tolist()
+        self.nonfinite_terms.zero_()
+        self.nonfinite_obs.zero_()
+        out = {f"reward/{n}": int(v) for n, v in zip(self.term_names, values, strict=False) if v}
+        col = len(self.term_names)
+        for name, size, _, _ in self.obs_layout:
+            count = int(sum(values[col:col + size]))
+            col += size
+            if count:
+                out[f"obs/{name}"] = count
+        return out
+
+    def factors(self) -> torch.Tensor:
+        """Privileged env factors e_t (N, 19) of the current envs."""
+        return self.driver.factors() if self.fused else self.driver.engine.env_factors(None)
+
+    @property
+    def state(self) -> dict[str, torch.Tensor]:
+        """The canonical state after the last step's resets (torch tensors)."""
+        return self.driver.state()
+
+    @property
+    def history(self) -> torch.Tensor:
+        """The last ``history_len`` observations (N, T, D), oldest first, newest = the current one."""
+        if not self.history_len:
+            raise RMAError("this env keeps no observation history (history_len 0)")
+        start = self._head + 1
+        return self._ring[:, start:start + self.history_len]
+
+    def spawn_levels(self) -> torch.Tensor:
+        """Every env's curriculum spawn ring, long (N,)."""
+        return self.driver.spawn_levels() if self.fused else self.driver.engine.spawn_level(None).long()
+
+    def write_spawn(self, levels: torch.Tensor) -> None:
+        """Set every env's spawn ring (long (N,)), used at its next reset."""
+        if self.fused:
+            self.driver.write_spawn(levels)
+        else:
+            self.driver.engine.set_spawn_level(None, levels.float())
+
+    def hold_command(self, name: str, value: float) -> None:
+        """Hold command ``name`` at ``value`` in every episode (eval); call before :meth:`reset`."""
+        if name not in self.command_names:
+            raise RMAError(f"--command {name}: the spec's commands are {', '.join(self.command_names) or 'none'}")
+        i = self.command_names.index(name)
+        for task in {id(t): t for t in (self.task, self.driver.task)}.values():
+            task.command_ranges[i] = (float(value), float(value))
+
+    def rng_state(self):
+        """The env's RNG state (commands, noise, curriculum draws) for checkpoints."""
+        return self.driver.rng_state()
+
+    def set_rng_state(self, state) -> None:
+        """Restore :meth:`rng_state` output (ignored when it belongs to the other driver)."""
+        try:
+            self.driver.set_rng_state(state)
+        except (TypeError, RuntimeError, ValueError):
+            pass
 
     # ------------------------------------------------------------------ internals
-    def _end_episodes(self, dones: torch.Tensor, terminated: torch.Tensor) -> bool:
-        """Curriculum, backend re-spawn and buffer reset of the ended envs; True if the state may have changed.
-
-        MJX on an accelerator resets by mask (no host sync, see :mod:`rma.mjx_fast`); other
-        backends get ``reset(ids)``, which costs one sync (free on the CPU) to find the ids.
-        """
-        if self._mask_reset is None:
-            ids = dones.nonzero().squeeze(-1)
-            if ids.numel() == 0:
-                return False
-        if self.curriculum:
-            self._update_curriculum(dones, terminated)
-        if self._mask_reset is None:
-            self.backend.reset(ids)
-        else:
-            self._mask_reset.reset(dones)
-        self._clear(dones)
-        return True
-
-    def _own(self, x) -> torch.Tensor:
-        """A torch tensor on the env device that owns its memory.
-
-        JAX arrays are copied after the zero-copy DLPack hand-over: MJX on a GPU
-        donates its state buffers to the next step, and a live torch view of one
-        (env factors, a forwarded state field) would make that step fail.
-        """
-        if isinstance(x, torch.Tensor):
-            return x.to(self.device)
-        return self._to_torch(x).to(self.device).clone()
-
-    def _read_state(self) -> dict[str, torch.Tensor]:
-        return {k: self._own(v) for k, v in self.backend.state().items()}
-
-    def _command_dict(self) -> dict[str, torch.Tensor]:
-        return {name: self.commands[:, i] for i, name in enumerate(self.command_names)}
-
-    def _observe(self) -> torch.Tensor:
-        s, c = self.state, self.cfg
-        obs = torch.cat([
-            s["projected_gravity"],
-            s["base_ang_vel"] * c.ang_vel_scale,
-            self.commands * c.commands_scale,
-            (s["dof_pos"] - s["default_dof_pos"]) * c.dof_pos_scale,
-            s["dof_vel"] * c.dof_vel_scale,
-            self.actions,
-        ], dim=-1)
-        if c.add_noise:  # uniform noise in +-noise (legged_gym's noise_scale_vec)
-            u = torch.rand(obs.shape, generator=self.generator, device=self.device)
-            obs = obs + (2.0 * u - 1.0) * self._noise
-        return obs
-
-    def _noise_vector(self) -> torch.Tensor:
-        c, nc = self.cfg, len(self.command_names)
-        parts = [torch.full((3,), c.noise_gravity), torch.full((3,), c.noise_ang_vel * c.ang_vel_scale),
-                 torch.zeros(nc), torch.full((12,), c.noise_dof_pos * c.dof_pos_scale),
-                 torch.full((12,), c.noise_dof_vel * c.dof_vel_scale), torch.zeros(NUM_ACTIONS)]
-        return (torch.cat(parts) * c.noise_level).to(self.device)
-
-    def _clear(self, mask: torch.Tensor) -> None:
-        """Zero the per-episode buffers where ``mask`` (bool (N,)) and draw those envs' commands."""
-        keep = ~mask
-        self.episode_length *= keep
-        self.episode_reward *= keep
-        self.episode_terms *= keep[:, None]
-        self.episode_max_level *= keep
-        self.actions = self.actions * keep[:, None]
-        self.history *= keep[:, None, None]
-        if self.command_names:
-            self.commands = torch.where(mask[:, None], self._draw_commands(), self.commands)
-
-    def _draw_commands(self) -> torch.Tensor:
-        u = torch.rand(self.commands.shape, generator=self.generator, device=self.device)
-        return self.cmd_lo + u * (self.cmd_hi - self.cmd_lo)  # uniform in [lo, hi]
-
-    def _resample_due_commands(self) -> None:
-        """Redraw each command whose ``resample_s`` period divides the episode length (no host sync)."""
-        if not self.command_names:
+    def _push_history(self, obs: torch.Tensor) -> None:
+        """Write ``obs`` as the newest entry: ring slots ``head`` and ``head + T`` (window = a view)."""
+        if not self.history_len:
             return
-        due = (self.episode_length[:, None] % self.resample_steps == 0) & (self.episode_length[:, None] > 0)
-        self.commands = torch.where(due, self._draw_commands(), self.commands)
+        self._head = (self._head + 1) % self.history_len
+        self._ring[:, self._head] = obs
+        self._ring[:, self._head + self.history_len] = obs
 
-    def _update_curriculum(self, ended: torch.Tensor, terminated: torch.Tensor) -> None:
-        """legged_gym terrain curriculum on the spawn ring of the envs where ``ended`` (bool (N,))."""
-        spawn = self._spawn_levels()
-        climbed = self.episode_max_level.long() - spawn  # levels gained above the spawn ring
-        up = climbed >= self.cfg.promote_levels
-        down = terminated & (climbed < 1)  # fell without climbing a level
-        new = spawn + up.long() - down.long()
-        top = max(self.num_levels - self.cfg.promote_levels, 0)  # highest spawn that can still promote
-        rand = torch.randint(0, top + 1, new.shape, generator=self.generator, device=self.device)
-        new = torch.where(new > top, rand, new.clamp_min(0))  # solved the top: a random ring (legged_gym)
-        self._write_spawn(torch.where(ended, new, spawn))
-
-    def _spawn_levels(self) -> torch.Tensor:
-        """The backend's spawn rings as a long tensor on the env device (torch, numpy or JAX storage)."""
-        import numpy as np
-
-        current = self.backend.spawn_level
-        if isinstance(current, np.ndarray):
-            current = torch.as_tensor(current.copy())
-        return self._own(current).long().clone()
-
-    def _write_spawn(self, spawn: torch.Tensor) -> None:
-        """Hand the spawn rings (long (N,)) to the backend in its own storage."""
-        if self._mask_reset is not None:
-            self._mask_reset.write_spawn(spawn)
-            return
-        current = self.backend.spawn_level
-        if isinstance(current, torch.Tensor):
-            current.copy_(spawn.to(current.device, current.dtype))
-        else:  # numpy or JAX array: hand over a host array of the same dtype
-            import numpy as np
-
-            self.backend.spawn_level = np.asarray(spawn.cpu().numpy(), dtype=np.asarray(current).dtype)
+    def _sync_task_views(self) -> None:
+        ts = self.driver.ts_torch() if self.fused else self.driver.ts
+        self.episode_length, self.commands = ts.episode_length, ts.commands

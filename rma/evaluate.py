@@ -35,7 +35,7 @@ class Policy:
         if self.student is not None:
             return self.student(env.history)
         z = self.model.latent(self.factor_norm(env.factors()))
-        return self.model.action_mean(self.obs_norm(env.history[:, -1]), z)
+        return self.model.action_mean(self.obs_norm(env.obs), z)
 
 
 def check_compatible(ckpt: dict, env, path: str) -> None:
@@ -50,10 +50,7 @@ def check_compatible(ckpt: dict, env, path: str) -> None:
 def fix_commands(env, fixed: dict[str, float]) -> None:
     """Hold the named commands at constant values (e.g. ``vel=1.0``) for the whole rollout."""
     for name, value in fixed.items():
-        if name not in env.command_names:
-            raise RMAError(f"--command {name}: the spec's commands are {', '.join(env.command_names) or 'none'}")
-        i = env.command_names.index(name)
-        env.cmd_lo[i] = env.cmd_hi[i] = float(value)
+        env.hold_command(name, value)
 
 
 def prepare(ckpt_path: str, backend: str, spec_path: str, num_envs: int, device: str, seed: int,
@@ -67,13 +64,14 @@ def prepare(ckpt_path: str, backend: str, spec_path: str, num_envs: int, device:
     set_torch_threads(0, device)
     spec, compiled = load_spec(spec_path)
     torch.manual_seed(seed)
-    env = make_env(backend, spec, compiled, num_envs, seed, device, cfg.env)
+    history = cfg.env.history_len if ckpt["kind"] == "student" else 0
+    env = make_env(backend, spec, compiled, num_envs, seed, device, cfg.env, history_len=history)
     check_compatible(ckpt, env, ckpt_path)
     fix_commands(env, commands or {})
     if env.num_levels:
         if not 0 <= spawn_level <= env.num_levels:
             raise RMAError(f"--spawn-level {spawn_level}: the terrain has levels 0..{env.num_levels}")
-        env._write_spawn(torch.full((env.num_envs,), spawn_level, dtype=torch.long, device=env.device))
+        env.write_spawn(torch.full((env.num_envs,), spawn_level, dtype=torch.long, device=env.device))
     return env, Policy(ckpt, env.device, ckpt_path), ckpt
 
 

@@ -81,6 +81,23 @@ class PPO:
         s.step += 1
 
     @torch.no_grad()
+    def store_rollout(self, obs, factors, actions, log_probs, values, mu, sigma, rewards, dones, time_outs) -> None:
+        """Fill the storage with a whole ``(T, N, ...)`` rollout (a fused collector's), as ``act`` +
+        ``process_env_step`` would have step by step."""
+        s = self.storage
+        s.obs.copy_(obs)
+        s.factors.copy_(factors)
+        s.actions.copy_(actions)
+        s.log_probs.copy_(log_probs)
+        s.values.copy_(values)
+        s.mu.copy_(mu)
+        s.sigma.copy_(sigma)
+        # a time-out is not a failure: add the discounted value the episode would have gone on to earn
+        s.rewards.copy_(rewards + self.cfg.gamma * values * time_outs.float())
+        s.dones.copy_(dones.float())
+        s.step = s.num_steps
+
+    @torch.no_grad()
     def compute_returns(self, last_obs: torch.Tensor, last_factors: torch.Tensor) -> None:
         """GAE returns/advantages for the filled rollout; advantages normalised over the whole batch."""
         s = self.storage

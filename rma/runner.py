@@ -92,8 +92,8 @@ class Loop:
         payload = {"kind": self.kind, "iteration": self.iteration, "total_steps": self.total_steps,
                    "config": to_dict(self.cfg), "obs_dim": self.env.obs_dim, "factor_dim": self.env.factor_dim,
                    "num_actions": 12, "commands": self.env.command_names, "spec_name": self.env.spec.name,
-                   "rng": checkpoint.rng_state(), "env_rng": self.env.generator.get_state(),
-                   "spawn_level": self.env._spawn_levels().cpu() if self.env.curriculum else None, **self.payload()}
+                   "rng": checkpoint.rng_state(), "env_rng": self.env.rng_state(),
+                   "spawn_level": self.env.spawn_levels().cpu() if self.env.curriculum else None, **self.payload()}
         checkpoint.save(self.latest_path, payload)
         if keep:
             checkpoint.save(os.path.join(self.cfg.run_dir, "checkpoints", f"model_{self.iteration}.pt"), payload)
@@ -104,10 +104,10 @@ class Loop:
         self.total_steps = int(ckpt.get("total_steps", 0))
         checkpoint.set_rng_state(ckpt["rng"])
         if "env_rng" in ckpt:
-            self.env.generator.set_state(ckpt["env_rng"])
+            self.env.set_rng_state(ckpt["env_rng"])
         levels = ckpt.get("spawn_level")
         if self.env.curriculum and levels is not None and levels.shape == (self.env.num_envs,):
-            self.env._write_spawn(levels.to(self.env.device))  # curriculum progress survives a resume
+            self.env.write_spawn(levels.to(self.env.device))  # curriculum progress survives a resume
 
     # subclasses
     steps_per_env = 1
@@ -136,6 +136,54 @@ class TeacherRunner(Loop):
         self.obs: torch.Tensor | None = None
         self.factors: torch.Tensor | None = None
 
+    def collect(self) -> torch.Tensor:
+        """Fill the PPO storage with one rollout and compute its returns; returns the reward sum (device)."""
+        env = self.env
+        if self.obs is None:
+            self.obs, self.factors = env.reset()
+        env.stats.reset()
+        self.ppo.storage.step = 0  # a new rollout (also when the last one was not used for an update)
+        self.model.train()
+        with torch.no_grad():
+            reward_sum = self._collect_fused() if env.fused else self._collect_stepwise()
+            self.ppo.compute_returns(*self._normalise(self.obs, self.factors, update=False))
+        return reward_sum
+
+    def _collect_stepwise(self) -> torch.Tensor:
+        """The rollout one env step at a time (every backend); returns the reward sum (a device scalar)."""
+        reward_sum = torch.zeros((), device=self.device)
+        for _ in range(self.steps_per_env):
+            obs_n, fac_n = self._normalise(self.obs, self.factors, update=True)
+            actions = self.ppo.act(obs_n, fac_n)
+            step = self.env.step(actions)
+            self.ppo.process_env_step(step.rewards, step.dones, step.time_outs)
+            reward_sum += step.rewards.sum()
+            self.obs, self.factors = step.obs, step.factors
+        return reward_sum
+
+    def _collect_fused(self) -> torch.Tensor:
+        """The whole rollout as one JAX program with the policy inside (MJX on an accelerator).
+
+        The program acts with the normalisers frozen at the start of the iteration; they are
+        then updated with the rollout's observations (the same merged moments as per-step updates).
+        """
+        from rma.fused import jax_policy_params
+
+        env, cfg = self.env, self.cfg
+        params = jax_policy_params(self.model, self.obs_norm, self.factor_norm)
+        clip = float(self.obs_norm.clip if self.obs_norm.clip is not None else 1e30)
+        start_obs, start_factors = self.obs, self.factors
+        out, extra, self.obs, self.factors = env.driver.rollout(params, self.steps_per_env, cfg.model.activation, clip)
+        env.record(out)
+        obs = torch.cat([start_obs[None], out.obs[:-1]])  # x_t each action was taken from (after resets)
+        factors = torch.cat([start_factors[None], out.factors[:-1]])
+        obs_n, fac_n = self._normalise(obs, factors, update=False)
+        self._normalise(obs, factors, update=True)
+        sigma = self.model.std.detach().clamp_min(1e-3).expand_as(extra["mu"])
+        self.ppo.store_rollout(obs_n, fac_n, extra["actions"], extra["log_prob"], extra["value"], extra["mu"], sigma,
+                               out.reward, out.done, out.time_out)
+        return out.reward.sum()
+
     def restore(self, ckpt: dict) -> None:
         """Continue from a teacher checkpoint (``--resume``)."""
         self.model.load_state_dict(ckpt["model"])
@@ -158,23 +206,15 @@ class TeacherRunner(Loop):
     def train_iteration(self) -> dict:
         """One rollout of ``num_steps_per_env`` steps, then the PPO update; returns the iteration's metrics."""
         env = self.env
-        if self.obs is None:
-            self.obs, self.factors = env.reset()
-        env.stats.reset()
-        reward_sum = torch.zeros((), device=self.device)
-        self.model.train()
-        with torch.no_grad():
-            for _ in range(self.steps_per_env):
-                obs_n, fac_n = self._normalise(self.obs, self.factors, update=True)
-                actions = self.ppo.act(obs_n, fac_n)
-                step = env.step(actions)
-                self.ppo.process_env_step(step.rewards, step.dones, step.time_outs)
-                reward_sum += step.rewards.sum()
-                self.obs, self.factors = step.obs, step.factors
-            self.ppo.compute_returns(*self._normalise(self.obs, self.factors, update=False))
+        t0 = time.perf_counter()
+        reward_sum = self.collect()
+        metrics = env.stats.read(env.dt, bool(env.speed_command))  # the iteration's one host read (and sync)
+        t1 = time.perf_counter()
         losses = self.ppo.update()
-        metrics = env.stats.read(env.dt, bool(env.speed_command))
         metrics["mean_reward"] = float(reward_sum) / (env.num_envs * self.steps_per_env)
         metrics.update({k: float(v) for k, v in losses.items()})
+        t2 = time.perf_counter()
+        metrics["collection_steps_per_s"] = env.num_envs * self.steps_per_env / max(t1 - t0, 1e-9)
+        metrics["update_s"] = t2 - t1
         metrics["nonfinite_resets"] = int(getattr(env.backend, "num_nonfinite_resets", 0))
         return metrics

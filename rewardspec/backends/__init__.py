@@ -1,13 +1,18 @@
 """Backends: one canonical A1 state (``rewardspec.state``) from three simulators.
 
 ``make(name, spec, num_envs, seed=0, device=None)`` imports only the chosen
-backend's framework.  Every backend exposes the same small surface, described
-in ``docs/architecture.md`` §4.
+backend's framework.  Every backend implements the typed protocol
+:class:`~rewardspec.backends.protocol.Backend` (MJX also :class:`FunctionalBackend`).
 """
 
 from __future__ import annotations
 
 import importlib
+
+from rewardspec.backends.protocol import Backend, FunctionalBackend, is_functional
+
+__all__ = ["BACKENDS", "Backend", "BackendError", "FunctionalBackend", "is_functional", "make", "parse_names",
+           "to_torch"]
 
 BACKENDS: dict[str, str] = {
     "mjx": "rewardspec.backends.mjx",
@@ -29,7 +34,7 @@ def parse_names(text: str, flag: str = "--backends") -> list[str]:
     return names
 
 
-def make(name: str, spec, num_envs: int, seed: int = 0, device=None):
+def make(name: str, spec, num_envs: int, seed: int = 0, device=None) -> Backend:
     """Build a batched backend ``name`` for ``spec`` with ``num_envs`` envs."""
     if name not in BACKENDS:
         raise BackendError(f"unknown backend {name!r}; choose one of {', '.join(BACKENDS)}")

@@ -1,0 +1,105 @@
+"""Engines for :func:`rewardspec.task.episode_step`: a stateful backend (torch side) or the pure MJX core (JAX).
+
+:class:`BackendEngine` drives any backend of :mod:`rewardspec.backends` through its stateful
+protocol, in torch, one call per operation (the CPU path; the engine state ``es`` is unused).
+:class:`MjxEngine` threads the pure :class:`~rewardspec.backends.mjx.core.MjxEnvState` through
+the core's functions, so that a whole policy step (or a whole rollout) jits into one program.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class BackendEngine:
+    """A stateful backend as an :class:`~rewardspec.task.episode.Engine` over torch tensors on ``device``."""
+
+    def __init__(self, backend, device):
+        import torch
+
+        from rewardspec.backends import to_torch
+
+        self.backend, self.device = backend, torch.device(device)
+        self._torch, self._to_torch = torch, to_torch
+        self._state: dict | None = None
+
+    def _own(self, x):
+        """A torch tensor on the device that owns its memory (MJX donates its buffers to the next step)."""
+        if isinstance(x, self._torch.Tensor):
+            return x.to(self.device)
+        return self._to_torch(x).to(self.device).clone()
+
+    def step(self, es, actions):
+        """One policy step of the backend."""
+        self.backend.step(actions)
+        self._state = None
+        return es
+
+    def state(self, es) -> dict:
+        """The backend's canonical state as torch tensors (read once per change)."""
+        if self._state is None:
+            self._state = {k: self._own(v) for k, v in self.backend.state().items()}
+        return self._state
+
+    def reset(self, es, mask):
+        """Re-spawn the envs where ``mask`` (one host read of the ids; free on the CPU)."""
+        ids = mask.nonzero().squeeze(-1)
+        if ids.numel():
+            self.backend.reset(ids.cpu())
+            self._state = None
+        return es
+
+    def spawn_level(self, es):
+        """The backend's spawn rings as float32 (N,)."""
+        return self._torch.as_tensor(np.asarray(_host(self.backend.spawn_level)), dtype=self._torch.float32,
+                                     device=self.device)
+
+    def set_spawn_level(self, es, levels):
+        """Hand the spawn rings to the backend (an int64 numpy array, the protocol's one storage type)."""
+        self.backend.spawn_level = np.rint(levels.detach().cpu().numpy()).astype(np.int64)
+        return es
+
+    def env_factors(self, es):
+        """``(N, 19)`` float32 env factors."""
+        return self._own(self.backend.env_factors).float()
+
+
+def _host(x):
+    if hasattr(x, "detach"):
+        return x.detach().cpu().numpy()
+    return np.asarray(x)
+
+
+class MjxEngine:
+    """The pure MJX core as an :class:`~rewardspec.task.episode.Engine` over ``jax.numpy`` (jit-able)."""
+
+    def __init__(self, core):
+        self.core = core
+
+    def step(self, es, actions):
+        """One policy step (PD law, ``decimation`` physics steps, non-finite envs re-spawned)."""
+        return self.core.step(es, actions)
+
+    def state(self, es) -> dict:
+        """Every schema field from the raw MJX state."""
+        return self.core.observe(es)
+
+    def reset(self, es, mask):
+        """Fresh envs where ``mask`` from each env's own key."""
+        return self.core.reset(es, mask)
+
+    def spawn_level(self, es):
+        """Spawn rings as float32 (N,)."""
+        import jax.numpy as jnp
+
+        return es.spawn_level.astype(jnp.float32)
+
+    def set_spawn_level(self, es, levels):
+        """Write the spawn rings (rounded to the int32 the core stores)."""
+        import jax.numpy as jnp
+
+        return es._replace(spawn_level=jnp.rint(levels).astype(jnp.int32))
+
+    def env_factors(self, es):
+        """``(N, 19)`` float32 env factors."""
+        return es.env_factors

@@ -1,0 +1,296 @@
+"""What an episode means, written once over an array namespace ``xp`` (``torch`` or ``jax.numpy``).
+
+One policy step of a batch of envs (:func:`episode_step`)::
+
+    engine.step(actions)                     physics (the backend clips the actions, in one place)
+    state = engine.state()                   the canonical state (rewardspec.state.FIELDS)
+    reward = sum(scaled terms) * dt          legged_gym: a scale is a rate per second
+    done = terminated | timed_out            terminations of the spec | episode_s reached
+    invalid = non-finite reward or state     such envs are reset, counted, and their sample masked
+    spawn = curriculum(spawn, ...)           stairs: promote / demote the ring each ended env spawns on
+    engine.reset(done | invalid)             auto-reset (fresh env factors and initial state)
+    commands: redrawn at reset and every resample_s
+    obs = observe(state after reset)         the spec's observation (layout, scales, noise)
+
+Everything random comes in as uniform draws ``u`` in [0, 1) (:attr:`Task.num_uniforms` per env
+and step), so that a torch driver (``torch.rand``) and a JAX driver (``jax.random.uniform``) run
+the very same arithmetic.  The engine is any object with the functional interface of
+:class:`Engine`; :mod:`rewardspec.task.engines` adapts stateful backends and the pure MJX core.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple, Protocol
+
+from rewardspec.robot.kinematics import const
+
+NUM_ACTIONS = 12
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+class TaskError(ValueError):
+    """The task cannot be built for this spec and configuration (one-line message)."""
+
+
+class Engine(Protocol):
+    """A simulator as the task layer drives it: pure functions of an engine state ``es``."""
+
+    def step(self, es: Any, actions: Any) -> Any: ...  # noqa: D102 - one policy step of physics
+
+    def state(self, es: Any) -> dict: ...  # noqa: D102 - every rewardspec.state field, (N, ...)
+
+    def reset(self, es: Any, mask: Any) -> Any: ...  # noqa: D102 - fresh envs where mask, on es's spawn rings
+
+    def spawn_level(self, es: Any) -> Any: ...  # noqa: D102 - (N,) float spawn rings
+
+    def set_spawn_level(self, es: Any, levels: Any) -> Any: ...  # noqa: D102 - write (N,) float rings
+
+    def env_factors(self, es: Any) -> Any: ...  # noqa: D102 - (N, 19) float32 privileged factors
+
+
+class TaskState(NamedTuple):
+    """Per-env episode bookkeeping (a pytree: every leaf has the env axis first; all float32)."""
+
+    commands: Any  # (N, C) current commands
+    episode_length: Any  # (N,) policy steps since the last reset
+    episode_reward: Any  # (N,) sum of reward * dt so far
+    episode_terms: Any  # (N, T) per-term sums of term * dt so far
+    episode_max_level: Any  # (N,) highest terrain level reached this episode
+    bad_obs: Any  # (N,) 1.0 where the last observation was non-finite: reset at the next step
+
+
+class StepOut(NamedTuple):
+    """What one policy step yields (every leaf ``(N, ...)``; episode sums are those of envs that ended)."""
+
+    obs: Any  # (N, D) observation after resets (raw, noise added)
+    factors: Any  # (N, 19) env factors after resets
+    reward: Any  # (N,) sum of scaled terms * dt (0 where invalid)
+    done: Any  # (N,) bool: the episode ended (termination, time-out, or invalid)
+    time_out: Any  # (N,) bool: ended by the time limit only (PPO bootstraps these)
+    terminated: Any  # (N,) bool: ended by a spec termination (a fall)
+    invalid: Any  # (N,) bool: non-finite reward, state or observation; this sample is masked
+    ep_reward: Any  # (N,) the ended episode's reward sum (0 where not done)
+    ep_length: Any  # (N,) the ended episode's length in steps (0 where not done)
+    ep_terms: Any  # (N, T) the ended episode's per-term sums (0 where not done)
+    terms: Any  # (N, T) this step's scaled reward terms (before * dt; 0 where non-finite)
+    speed: Any  # (N,) forward speed (the spec's metric)
+    track_error: Any  # (N,) |forward speed - tracked command| (0 without a command)
+    level: Any  # (N,) terrain level
+    height_interval: Any  # (N,) stair height
+    bad_terms: Any  # (T,) envs whose reward term went non-finite this step
+    bad_obs_columns: Any  # (D,) envs whose observation column went non-finite this step
+
+
+class Task:
+    """An episode of one compiled spec: constants only (pure functions, no state).
+
+    ``compiled`` is a :class:`rewardspec.Compiled` of the same target as ``xp``;
+    ``obs_noise`` scales the spec's observation noise (0 turns it off);
+    ``curriculum`` enables the stairs curriculum where the terrain has one.
+    """
+
+    def __init__(self, compiled, *, obs_noise: float = 0.0, curriculum: bool = True, promote_levels: int = 2,
+                 forward_axis: str = "x", speed_command: str = ""):
+        spec = compiled.spec
+        self.compiled, self.spec = compiled, spec
+        self.dt = float(spec.control.dt)
+        self.max_episode_length = float(math.ceil(spec.episode_s / self.dt))
+        self.command_names = list(spec.commands)
+        self.term_names = [n for n, t in spec.rewards.items() if t.scale != 0]  # compiled terms only
+        self.command_ranges = [tuple(map(float, spec.commands[c].range)) for c in self.command_names]
+        self.resample_steps = [float(max(1, round(spec.commands[c].resample_s / self.dt))) for c in self.command_names]
+        terrain = spec.terrain
+        self.curriculum = bool(curriculum and terrain.type == "pit_stairs" and terrain.curriculum)
+        self.num_levels = int(terrain.num_levels) if terrain.type == "pit_stairs" else 0
+        self.promote_levels = int(promote_levels)
+        if forward_axis not in _AXES:
+            raise TaskError(f"env.forward_axis {forward_axis!r}: choose x, y or z")
+        self.forward_index = _AXES[forward_axis]
+        self.speed_command = speed_command or (self.command_names[0] if self.command_names else "")
+        if self.speed_command and self.speed_command not in self.command_names:
+            raise TaskError(f"env.speed_command {self.speed_command!r}: the spec's commands are "
+                            f"{', '.join(self.command_names) or 'none'}")
+        observation = compiled if hasattr(compiled, "observe") else _DefaultObservation(compiled)
+        self._observation = observation
+        self.obs_layout = tuple(observation.observation_layout)  # ((name, size, scale, noise), ...)
+        self.obs_dim = sum(size for _, size, _, _ in self.obs_layout)
+        self.obs_noise = [float(obs_noise) * a for a in observation.observation_noise]  # uniform +- amplitude
+        nc = len(self.command_names)
+        # uniform draws per env and step: commands at reset, commands at resample, obs noise, curriculum ring
+        self.num_uniforms = 2 * nc + self.obs_dim + 1
+        self._slices = {"reset": (0, nc), "resample": (nc, 2 * nc), "noise": (2 * nc, 2 * nc + self.obs_dim),
+                        "ring": (2 * nc + self.obs_dim, 2 * nc + self.obs_dim + 1)}
+
+    # ------------------------------------------------------------------ pieces
+    def draws(self, u, what: str):
+        """The columns of the per-step uniforms ``u`` (N, num_uniforms) that ``what`` consumes."""
+        lo, hi = self._slices[what]
+        return u[:, lo:hi]
+
+    def draw_commands(self, xp, u):
+        """Commands uniform in their ranges from uniforms ``u`` (N, C)."""
+        if not self.command_names:
+            return u
+        lo = const(xp, u, [r[0] for r in self.command_ranges])
+        hi = const(xp, u, [r[1] for r in self.command_ranges])
+        return lo + u * (hi - lo)
+
+    def initial(self, xp, u, like):
+        """A :class:`TaskState` of fresh episodes; ``u`` (N, num_uniforms), ``like`` any (N,) float array."""
+        zero = like * 0.0
+        return TaskState(
+            commands=self.draw_commands(xp, self.draws(u, "reset")),
+            episode_length=zero,
+            episode_reward=zero,
+            episode_terms=xp.stack([zero] * len(self.term_names), axis=-1) if self.term_names else zero[:, None][:, :0],
+            episode_max_level=zero,
+            bad_obs=zero,
+        )
+
+    def command_dict(self, commands) -> dict:
+        """``{name: (N,)}`` view of the command matrix, as the compiled reward takes it."""
+        return {name: commands[:, i] for i, name in enumerate(self.command_names)}
+
+    def observe(self, xp, state: dict, commands, u):
+        """The spec's observation (N, D) with uniform noise in +-``obs_noise`` from ``u`` (N, num_uniforms)."""
+        obs = self._observation.observe(state, self.command_dict(commands))
+        if any(self.obs_noise):
+            amp = const(xp, obs, self.obs_noise)
+            obs = obs + (2.0 * self.draws(u, "noise") - 1.0) * amp
+        return obs
+
+    def next_spawn(self, xp, ts: TaskState, spawn, ended, terminated, u):
+        """legged_gym's terrain curriculum: the spawn rings (N,) after the episodes where ``ended`` end."""
+        climbed = xp.floor(ts.episode_max_level + 0.5) - spawn  # levels gained above the spawn ring
+        up = climbed >= self.promote_levels
+        down = terminated & (climbed < 1)  # fell without climbing a level
+        new = spawn + xp.where(up, 1.0, 0.0) - xp.where(down, 1.0, 0.0)
+        top = float(max(self.num_levels - self.promote_levels, 0))  # highest spawn that can still promote
+        rand = xp.floor(self.draws(u, "ring")[:, 0] * (top + 1.0))  # solved the top: a random ring (legged_gym)
+        new = xp.where(new > top, rand, xp.maximum(new, 0.0))
+        return xp.where(ended, new, spawn)
+
+    # ------------------------------------------------------------------ one step
+    def evaluate(self, xp, ts: TaskState, state: dict):
+        """Reward, terminations, time-outs and validity of the state after physics; updates the sums.
+
+        Returns ``(ts, parts)`` where ``parts`` is a dict of the :class:`StepOut` entries known before
+        the reset (everything but ``obs``, ``factors`` and ``bad_obs_columns``).
+        """
+        commands = self.command_dict(ts.commands)
+        _, terms = self.compiled.reward(state, commands)
+        if self.term_names:
+            stacked = xp.stack([terms[n] for n in self.term_names], axis=-1)  # (N, T) scaled terms
+            finite = xp.isfinite(stacked)
+            bad_terms = xp.sum(xp.where(finite, 0.0, 1.0), 0)  # (T,)
+            invalid = ~xp.all(finite, -1)
+            stacked = xp.where(finite, stacked, 0.0)
+            reward = self._clip_total(xp, xp.sum(stacked, -1)) * self.dt
+        else:
+            like = state["base_height"]
+            stacked = like[:, None][:, :0]  # (N, 0)
+            bad_terms = like[:0]  # (0,)
+            invalid = ~xp.isfinite(like)
+            reward = self._clip_total(xp, like * 0.0) * self.dt
+        invalid = invalid | (ts.bad_obs > 0.5)  # last step's observation was non-finite: restart now
+        terminated, _ = self.compiled.terminations(state, commands)
+        terminated = terminated & ~invalid
+        length = ts.episode_length + 1.0
+        time_out = (length >= self.max_episode_length) & ~terminated & ~invalid
+        done = terminated | time_out | invalid
+        reward = xp.where(invalid, 0.0, reward)
+        ep_reward = ts.episode_reward + reward
+        ep_terms = ts.episode_terms + stacked * self.dt
+        level = state["terrain_level"]
+        speed = state["base_lin_vel"][:, self.forward_index]
+        if self.speed_command:
+            track = xp.abs(speed - ts.commands[:, self.command_names.index(self.speed_command)])
+        else:
+            track = speed * 0.0
+        d = xp.where(done, 1.0, 0.0)
+        parts = dict(terms=stacked, reward=reward, done=done, time_out=time_out, terminated=terminated, invalid=invalid,
+                     ep_reward=ep_reward * d, ep_length=length * d, ep_terms=ep_terms * d[:, None],
+                     speed=speed, track_error=track, level=level, height_interval=state["height_interval"],
+                     bad_terms=bad_terms)
+        ts = ts._replace(episode_length=length, episode_reward=ep_reward, episode_terms=ep_terms,
+                         episode_max_level=xp.maximum(ts.episode_max_level, level))
+        return ts, parts
+
+    def _clip_total(self, xp, total):
+        clip = self.spec.reward_clip_min
+        return total if clip is None else xp.maximum(total, float(clip))
+
+    def restart(self, xp, ts: TaskState, reset, u):
+        """Zero the episode sums where ``reset`` (bool (N,)), draw those commands, resample due ones."""
+        keep = xp.where(reset, 0.0, 1.0)
+        ts = ts._replace(episode_length=ts.episode_length * keep, episode_reward=ts.episode_reward * keep,
+                         episode_terms=ts.episode_terms * keep[:, None], episode_max_level=ts.episode_max_level * keep)
+        if not self.command_names:
+            return ts
+        commands = xp.where(reset[:, None], self.draw_commands(xp, self.draws(u, "reset")), ts.commands)
+        every = const(xp, commands, self.resample_steps)
+        steps = ts.episode_length[:, None]
+        due = (xp.remainder(steps, every) == 0.0) & (steps > 0.0)  # resample_s divides the episode length
+        commands = xp.where(due, self.draw_commands(xp, self.draws(u, "resample")), commands)
+        return ts._replace(commands=commands)
+
+
+def episode_step(task: Task, xp, engine: Engine, es, ts: TaskState, actions, u):
+    """One policy step of every env: physics, reward, terminations, curriculum, auto-reset, observation.
+
+    ``u`` are the step's uniform draws (N, ``task.num_uniforms``).  Returns ``(es, ts, StepOut)``.
+    """
+    es = engine.step(es, actions)
+    ts, parts = task.evaluate(xp, ts, engine.state(es))
+    reset = parts["done"]
+    if task.curriculum:
+        spawn = task.next_spawn(xp, ts, engine.spawn_level(es), reset, parts["terminated"], u)
+        es = engine.set_spawn_level(es, spawn)
+    es = engine.reset(es, reset)
+    ts = task.restart(xp, ts, reset, u)
+    obs = task.observe(xp, engine.state(es), ts.commands, u)
+    finite = xp.isfinite(obs)
+    bad_obs = ~xp.all(finite, -1)
+    ts = ts._replace(bad_obs=xp.where(bad_obs, ts.bad_obs * 0.0 + 1.0, ts.bad_obs * 0.0))  # same dtype as before
+    parts["invalid"] = parts["invalid"] | bad_obs  # this sample is masked; the env restarts at the next step
+    out = StepOut(obs=xp.where(finite, obs, 0.0), factors=engine.env_factors(es),
+                  bad_obs_columns=xp.sum(xp.where(finite, 0.0, 1.0), 0), **parts)
+    return es, ts, out
+
+
+def episode_reset(task: Task, xp, engine: Engine, es, u):
+    """Every env fresh: ``(es, ts, obs, factors)`` at the start of training or evaluation."""
+    like = engine.state(es)["base_height"]
+    es = engine.reset(es, xp.isfinite(like) | ~xp.isfinite(like))  # every env
+    ts = task.initial(xp, u, engine.state(es)["base_height"])
+    obs = task.observe(xp, engine.state(es), ts.commands, u)
+    return es, ts, obs, engine.env_factors(es)
+
+
+class _DefaultObservation:
+    """legged_gym's observation until the spec compiler provides ``Compiled.observe`` (transitional)."""
+
+    def __init__(self, compiled):
+        nc = len(compiled.spec.commands)
+        self.observation_layout = (("projected_gravity", 3, 1.0, 0.05), ("base_ang_vel", 3, 0.25, 0.2),
+                                   *((f"commands.{c}", 1, 1.0, 0.0) for c in compiled.spec.commands),
+                                   ("dof_pos", 12, 1.0, 0.01), ("dof_vel", 12, 0.05, 1.5), ("actions", 12, 1.0, 0.0))
+        self.observation_noise = [n * sc for _, size, sc, n in self.observation_layout for _ in range(size)]
+        self._nc = nc
+
+    def observe(self, s, commands):
+        xp = _namespace(s["base_height"])
+        cmd = [commands[c][:, None] for c in commands]
+        return xp.concatenate([s["projected_gravity"], s["base_ang_vel"] * 0.25, *cmd,
+                               s["dof_pos"] - s["default_dof_pos"], s["dof_vel"] * 0.05, s["actions"]], axis=-1)
+
+
+def _namespace(x):
+    if type(x).__module__.startswith("torch"):
+        import torch
+
+        return torch
+    import jax.numpy as jnp
+
+    return jnp

@@ -1,0 +1,302 @@
+"""MJX collection fused: the task layer and the MJX core in one jitted JAX program per step or per rollout.
+
+:class:`FusedDriver` runs :func:`rewardspec.task.episode_step` over ``jax.numpy`` and the pure MJX
+core (:class:`rewardspec.task.engines.MjxEngine`): physics, the compiled JAX reward and
+terminations, auto-reset, commands, curriculum and observation are one XLA program that takes
+the actions and returns one packed ``(N, K)`` buffer, handed to torch by DLPack (zero copy, no
+host synchronisation).  The env-state carry is donated to the next call on accelerators.
+
+:meth:`FusedDriver.rollout` goes further for PPO: ``num_steps`` policy steps under ``lax.scan``
+with the teacher's forward pass inside (weights from torch each iteration, see
+:func:`jax_policy_params`), returning one ``(T, N, K)`` buffer with what the PPO storage needs.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+
+from rewardspec.task import StepOut, episode_reset, episode_step
+from rewardspec.task.engines import MjxEngine
+
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+NUM_ACTIONS = 12
+
+
+def _columns(task, factor_dim: int) -> list[tuple[str, int]]:
+    """The packed buffer's layout: (StepOut field or extra, width), in order."""
+    d, t, c = task.obs_dim, len(task.term_names), len(task.command_names)
+    return [("obs", d), ("factors", factor_dim), ("reward", 1), ("done", 1), ("time_out", 1), ("terminated", 1),
+            ("invalid", 1), ("ep_reward", 1), ("ep_length", 1), ("ep_terms", t), ("speed", 1), ("track_error", 1),
+            ("level", 1), ("height_interval", 1), ("episode_length", 1), ("commands", c)]
+
+
+_BOOLS = ("done", "time_out", "terminated", "invalid")
+
+
+class TaskView(NamedTuple):
+    """The task-state entries the env exposes (torch views of the packed buffer)."""
+
+    episode_length: torch.Tensor
+    commands: torch.Tensor
+
+
+class FusedDriver:
+    """The task over an MJX backend's pure core, one jitted call per policy step (see module doc)."""
+
+    @staticmethod
+    def supported(backend, device: torch.device) -> bool:
+        """True for a functional (MJX) backend on an accelerator; the CPU keeps the step-by-step path."""
+        from rewardspec.backends import is_functional
+
+        return is_functional(backend) and torch.device(device).type != "cpu"
+
+    def __init__(self, backend, cfg, device, seed: int):
+        import jax
+        import jax.numpy as jnp
+
+        import rewardspec
+        from rma.env import make_task
+
+        self.backend, self.device = backend, torch.device(device)
+        self.jax, self.jnp = jax, jnp
+        self.task = make_task(rewardspec.compile(backend.spec, target="jax"), cfg)
+        self.engine = MjxEngine(backend.core)
+        self.factor_dim = int(backend.env_factors.shape[-1])
+        self.columns = _columns(self.task, self.factor_dim)
+        self.width = sum(w for _, w in self.columns)
+        self.num_envs = int(backend.num_envs)
+        self._donate = backend.device.platform != "cpu"
+        self._es = self._ts = None  # ours from reset() on: donated call after call
+        self._key = jax.device_put(jax.random.PRNGKey(int(seed)), backend.device)
+        self._packed = None
+        donate = (0, 1, 2) if self._donate else ()
+        self._jit_step = jax.jit(self._step_fn, donate_argnums=donate)
+        self._jit_reset = jax.jit(self._reset_fn, donate_argnums=(0, 1) if self._donate else ())
+        self._rollouts: dict = {}
+
+    # ------------------------------------------------------------------ pure functions
+    def _uniform(self, key):
+        key, sub = self.jax.random.split(key)
+        return key, self.jax.random.uniform(sub, (self.num_envs, self.task.num_uniforms), self.jnp.float32)
+
+    def _pack(self, out: StepOut, ts) -> object:
+        jnp = self.jnp
+        values = {**out._asdict(), "episode_length": ts.episode_length, "commands": ts.commands}
+        parts = []
+        for name, _ in self.columns:
+            v = values[name]
+            v = v.astype(jnp.float32) if name in _BOOLS else v
+            parts.append(v.reshape(self.num_envs, -1))
+        counts = jnp.concatenate([out.bad_terms, out.bad_obs_columns])
+        return jnp.concatenate(parts, axis=-1), counts
+
+    def _step_fn(self, es, ts, key, actions):
+        key, u = self._uniform(key)
+        es, ts, out = episode_step(self.task, self.jnp, self.engine, es, ts, actions, u)
+        packed, counts = self._pack(out, ts)
+        return es, ts, key, packed, counts
+
+    def _reset_fn(self, es, key):
+        key, u = self._uniform(key)
+        es, ts, obs, factors = episode_reset(self.task, self.jnp, self.engine, es, u)
+        return es, ts, key, self.jnp.concatenate([obs, factors, ts.episode_length[:, None], ts.commands], axis=-1)
+
+    # ------------------------------------------------------------------ torch side
+    def _torch(self, x) -> torch.Tensor:
+        return torch.from_dlpack(x).to(self.device)
+
+    def _jax(self, t: torch.Tensor):
+        return self.jax.dlpack.from_dlpack(t.detach().contiguous())
+
+    def unpack(self, packed: torch.Tensor, counts: torch.Tensor | None = None) -> StepOut:
+        """Torch views of a packed ``(..., N, K)`` buffer as a :class:`StepOut` (bools re-made)."""
+        views, col = {}, 0
+        for name, width in self.columns:
+            v = packed[..., col:col + width]
+            col += width
+            if name in _BOOLS:
+                v = v[..., 0] > 0.5
+            elif width == 1 and name not in ("ep_terms", "commands"):
+                v = v[..., 0]
+            views[name] = v
+        self._view = TaskView(views.pop("episode_length"), views.pop("commands"))
+        t = len(self.task.term_names)
+        bad_terms = counts[..., :t] if counts is not None else torch.zeros(t, device=packed.device)
+        bad_obs = counts[..., t:] if counts is not None else torch.zeros(self.task.obs_dim, device=packed.device)
+        return StepOut(**views, terms=None, bad_terms=bad_terms, bad_obs_columns=bad_obs)
+
+    def reset(self):
+        """Every env fresh (from the backend's current state); ``(obs, factors)`` as torch views."""
+        es = self.jax.tree_util.tree_map(self.jnp.copy, self.backend.env_state)
+        self._es, self._ts, self._key, packed = self._jit_reset(es, self._key)
+        self.backend.env_state = self._es
+        t = self._torch(packed)
+        d, f = self.task.obs_dim, self.factor_dim
+        self._view = TaskView(t[:, d + f], t[:, d + f + 1:])
+        self._factors = t[:, d:d + f]
+        self._last_obs = t[:, :d]
+        return self._last_obs, self._factors
+
+    def step(self, actions: torch.Tensor) -> StepOut:
+        """One fused policy step for torch ``actions`` (N, 12)."""
+        self._es, self._ts, self._key, packed, counts = self._jit_step(self._es, self._ts, self._key,
+                                                                       self._jax(actions.float()))
+        self.backend.env_state = self._es
+        out = self.unpack(self._torch(packed), self._torch(counts))
+        self._factors, self._last_obs = out.factors, out.obs
+        return out
+
+    def ts_torch(self) -> TaskView:
+        """Episode lengths and commands after the last step (torch views)."""
+        return self._view
+
+    def factors(self) -> torch.Tensor:
+        """Env factors after the last step."""
+        return self._factors
+
+    def state(self) -> dict:
+        """The canonical state after the last step (torch copies)."""
+        return {k: self._torch(v).clone() for k, v in self.backend.state().items()}
+
+    def spawn_levels(self) -> torch.Tensor:
+        """Spawn rings, long (N,)."""
+        return self._torch(self._es.spawn_level).long().clone()
+
+    def write_spawn(self, levels: torch.Tensor) -> None:
+        """Set every env's spawn ring without a host round trip."""
+        jnp = self.jnp
+        rings = jnp.array(self._jax(levels.to(torch.int32)), copy=True)  # JAX-owned: the state is donated
+        self._es = self._es._replace(spawn_level=rings)
+        self.backend.env_state = self._es
+
+    def rng_state(self):
+        """The JAX key as a uint32 tensor (for checkpoints)."""
+        import numpy as np
+
+        return torch.from_numpy(np.asarray(self.jax.random.key_data(self._key)).copy())
+
+    def set_rng_state(self, state) -> None:
+        """Restore :meth:`rng_state` output."""
+        import numpy as np
+
+        arr = np.asarray(state.cpu().numpy() if hasattr(state, "cpu") else state, dtype=np.uint32)
+        if arr.shape != (2,):
+            raise ValueError("not a JAX key")
+        self._key = self.jax.device_put(self.jnp.asarray(arr), self.backend.device)
+
+    # ------------------------------------------------------------------ whole rollouts
+    def rollout(self, params, num_steps: int, activation: str = "elu", clip: float = 1e30):
+        """``num_steps`` policy steps with the teacher inside; returns torch views.
+
+        ``params`` from :func:`jax_policy_params`; ``activation`` and the normalisers' ``clip`` are static.
+        Returns ``(out, extra, last_obs, last_factors)``:
+        ``out`` a :class:`StepOut` of ``(T, N, ...)`` views, ``extra`` a dict of ``actions``, ``log_prob``,
+        ``value``, ``mu`` ``(T, N, ...)`` computed inside the program.
+        """
+        fn = self._rollouts.get((num_steps, activation, clip))
+        if fn is None:
+            fn = self.jax.jit(lambda c, p: self._rollout_fn(c, p, num_steps, activation, clip),
+                              donate_argnums=(0,) if self._donate else ())
+            self._rollouts[(num_steps, activation, clip)] = fn
+        own = self.jnp.array  # JAX-owned copies: the carry is donated, a torch-owned buffer cannot be
+        carry = (self._es, self._ts, self._key, own(self._jax(self._last_obs)), own(self._jax(self._factors)))
+        (self._es, self._ts, self._key, last_obs, last_factors), ys, counts = fn(carry, params)
+        self.backend.env_state = self._es
+        ys, counts = self._torch(ys), self._torch(counts)
+        out = self.unpack(ys[..., :self.width], counts)
+        a = NUM_ACTIONS
+        rest = ys[..., self.width:]
+        extra = {"actions": rest[..., :a], "log_prob": rest[..., a], "value": rest[..., a + 1],
+                 "mu": rest[..., a + 2:a + 2 + a]}
+        last_obs, self._factors = self._torch(last_obs), self._torch(last_factors)
+        self._last_obs = last_obs
+        return out, extra, last_obs, self._factors
+
+    def _rollout_fn(self, carry, params, num_steps: int, activation: str, clip: float):
+        jax, jnp = self.jax, self.jnp
+
+        def one(c, _):
+            es, ts, key, obs, factors = c
+            key, k_act = jax.random.split(key)
+            mean, value = policy_forward(jnp, params, obs, factors, activation, clip)
+            std = params["std"]
+            eps = jax.random.normal(k_act, mean.shape, jnp.float32)
+            actions = mean + std * eps  # a ~ N(mu, sigma)
+            log_prob = jnp.sum(-0.5 * eps * eps - jnp.log(std) - _LOG_SQRT_2PI, axis=-1)  # log N(a; mu, sigma)
+            es, ts, key, packed, counts = self._step_fn(es, ts, key, actions)
+            out = self._unpack_jax(packed)
+            row = jnp.concatenate([packed, actions, log_prob[:, None], value[:, None], mean], axis=-1)
+            return (es, ts, key, out["obs"], out["factors"]), (row, counts)
+
+        carry, (ys, counts) = jax.lax.scan(one, carry, None, length=num_steps)
+        return carry, ys, counts
+
+    def _unpack_jax(self, packed) -> dict:
+        d, f = self.task.obs_dim, self.factor_dim
+        return {"obs": packed[:, :d], "factors": packed[:, d:d + f]}
+
+
+def jax_policy_params(model, obs_norm, factor_norm) -> dict:
+    """The teacher's weights and normaliser statistics as JAX arrays (copied from torch by DLPack).
+
+    Copies, because torch updates its parameters in place while a donated JAX program may still
+    hold the previous ones.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    def arr(t: torch.Tensor):
+        return jnp.array(jax.dlpack.from_dlpack(t.detach().float().contiguous()), copy=True)
+
+    def layers(seq):
+        return [(arr(m.weight), arr(m.bias)) for m in seq if isinstance(m, torch.nn.Linear)]
+
+    def stats(norm):
+        return {"mean": arr(norm.mean), "scale": arr(norm.var.sqrt() + norm.eps)}
+
+    return {"encoder": layers(model.encoder), "actor": layers(model.actor), "critic": layers(model.critic),
+            "std": arr(model.std.clamp_min(1e-3)), "obs": stats(obs_norm), "factors": stats(factor_norm)}
+
+
+def _activation(jnp, name: str):
+    import jax
+
+    return {"elu": jax.nn.elu, "relu": jax.nn.relu, "tanh": jnp.tanh,
+            "leaky_relu": lambda x: jax.nn.leaky_relu(x, 0.01)}[name]
+
+
+def mlp_forward(jnp, layers, x, activation: str):
+    """``torch.nn.Sequential`` of Linear + activation (none after the last), in JAX: ``x W^T + b``."""
+    act = _activation(jnp, activation)
+    for i, (w, b) in enumerate(layers):
+        x = x @ w.T + b
+        if i < len(layers) - 1:
+            x = act(x)
+    return x
+
+
+def policy_forward(jnp, params: dict, obs, factors, act: str, clip: float):
+    """The teacher on raw ``obs``/``factors``: normalise, ``z = mu(e)``, ``pi(x, z)`` mean and ``V(x, e)``."""
+    obs_n = jnp.clip((obs - params["obs"]["mean"]) / params["obs"]["scale"], -clip, clip)
+    fac_n = jnp.clip((factors - params["factors"]["mean"]) / params["factors"]["scale"], -clip, clip)
+    z = mlp_forward(jnp, params["encoder"], fac_n, act)
+    mean = mlp_forward(jnp, params["actor"], jnp.concatenate([obs_n, z], axis=-1), act)
+    value = mlp_forward(jnp, params["critic"], jnp.concatenate([obs_n, fac_n], axis=-1), act)[:, 0]
+    return mean, value
+
+
+def jax_uniform_source(seed: int, num_envs: int, num_uniforms: int, device):
+    """The fused driver's per-step uniform draws as a torch callable, for a step-by-step twin (tests)."""
+    import jax
+
+    state = {"key": jax.random.PRNGKey(int(seed))}
+
+    def draw() -> torch.Tensor:
+        state["key"], sub = jax.random.split(state["key"])
+        u = jax.random.uniform(sub, (num_envs, num_uniforms), jax.numpy.float32)
+        return torch.from_dlpack(u).to(device).clone()
+
+    return draw
