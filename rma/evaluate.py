@@ -42,6 +42,11 @@ def check_compatible(ckpt: dict, env, path: str) -> None:
     """The checkpoint's observation layout must match the env's (same commands, same size)."""
     if list(ckpt["commands"]) != env.command_names:
         raise RMAError(f"{path}: trained with commands {ckpt['commands']}, the spec has {env.command_names}")
+    layout = [list(entry) for entry in env.obs_layout]
+    if ckpt.get("obs_layout") is not None and [list(e) for e in ckpt["obs_layout"]] != layout:
+        names = ", ".join(f"{e[0]}[{e[1]}]" for e in ckpt["obs_layout"])
+        raise RMAError(f"{path}: trained on the observation layout ({names}); this spec's is "
+                       f"({', '.join(f'{e[0]}[{e[1]}]' for e in layout)})")
     if ckpt["obs_dim"] != env.obs_dim or ckpt["factor_dim"] != env.factor_dim:
         raise RMAError(f"{path}: obs/factor sizes {ckpt['obs_dim']}/{ckpt['factor_dim']} != "
                        f"{env.obs_dim}/{env.factor_dim} of this spec")

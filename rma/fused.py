@@ -149,6 +149,10 @@ class FusedDriver:
         self._factors, self._last_obs = out.factors, out.obs
         return out
 
+    def adopt_backend_state(self) -> None:
+        """Continue from the backend's current state (after a test or tool edited it through the backend)."""
+        self._es = self.jax.tree_util.tree_map(self.jnp.copy, self.backend.env_state)
+
     def ts_torch(self) -> TaskView:
         """Episode lengths and commands after the last step (torch views)."""
         return self._view
@@ -288,13 +292,18 @@ def policy_forward(jnp, params: dict, obs, factors, act: str, clip: float):
     return mean, value
 
 
-def jax_uniform_source(seed: int, num_envs: int, num_uniforms: int, device):
-    """The fused driver's per-step uniform draws as a torch callable, for a step-by-step twin (tests)."""
+def jax_uniform_source(seed: int, num_envs: int, num_uniforms: int, device, acting: bool = False):
+    """The fused driver's per-step uniform draws as a torch callable, for a step-by-step twin (tests).
+
+    ``acting``: the key chain of :meth:`FusedDriver.rollout`, which also splits off the action noise.
+    """
     import jax
 
     state = {"key": jax.random.PRNGKey(int(seed))}
 
     def draw() -> torch.Tensor:
+        if acting:
+            state["key"], _ = jax.random.split(state["key"])
         state["key"], sub = jax.random.split(state["key"])
         u = jax.random.uniform(sub, (num_envs, num_uniforms), jax.numpy.float32)
         return torch.from_dlpack(u).to(device).clone()

@@ -92,6 +92,7 @@ class Loop:
         payload = {"kind": self.kind, "iteration": self.iteration, "total_steps": self.total_steps,
                    "config": to_dict(self.cfg), "obs_dim": self.env.obs_dim, "factor_dim": self.env.factor_dim,
                    "num_actions": 12, "commands": self.env.command_names, "spec_name": self.env.spec.name,
+                   "obs_layout": [list(entry) for entry in self.env.obs_layout],
                    "rng": checkpoint.rng_state(), "env_rng": self.env.rng_state(),
                    "spawn_level": self.env.spawn_levels().cpu() if self.env.curriculum else None, **self.payload()}
         checkpoint.save(self.latest_path, payload)

@@ -6,6 +6,7 @@ import yaml
 
 from rma.build import load_spec, make_env
 from rma.config import EnvConfig
+from rma.env import make_task
 from rma.metrics import EpisodeStats
 
 STAND = {
@@ -40,7 +41,7 @@ def write_spec(path, **changes):
 @pytest.fixture(scope="module")
 def stand_env(tmp_path_factory):
     spec, compiled = load_spec(write_spec(tmp_path_factory.mktemp("spec") / "stand.yaml"))
-    return make_env("torch_mujoco", spec, compiled, 4, 0, "cpu", EnvConfig())
+    return make_env("torch_mujoco", spec, compiled, 4, 0, "cpu", EnvConfig(), history_len=3)
 
 
 def test_observation_layout_and_history(stand_env):
@@ -105,13 +106,16 @@ def test_time_outs_are_not_falls(tmp_path):
 def test_curriculum_promotes_and_demotes(tmp_path):
     pit = {"type": "pit_stairs", "num_levels": 10, "step_height": 0.15, "curriculum": True}
     spec, compiled = load_spec(write_spec(tmp_path / "pit.yaml", terrain=pit))
-    env = make_env("torch_mujoco", spec, compiled, 4, 0, "cpu", EnvConfig())
-    env.reset()
-    env._write_spawn(torch.tensor([3, 3, 3, 3]))
-    env.episode_max_level[:] = torch.tensor([5.0, 3.0, 3.0, 6.0])  # climbed 2 / none / none / 3
-    env._update_curriculum(torch.tensor([True, True, True, False]), torch.tensor([False, True, False, False]))
+    task = make_task(compiled, EnvConfig())
+    ts = task.initial(torch, torch.zeros(4, task.num_uniforms), torch.zeros(4))
+    ts = ts._replace(episode_max_level=torch.tensor([5.0, 3.0, 3.0, 6.0]))  # climbed 2 / none / none / 3
+    spawn = task.next_spawn(torch, ts, torch.full((4,), 3.0), torch.tensor([True, True, True, False]),
+                            torch.tensor([False, True, False, False]), torch.zeros(4, task.num_uniforms))
     # promoted, demoted (fell), unchanged (timed out), unchanged (still running)
-    assert env._spawn_levels().tolist() == [4, 2, 3, 3]
+    assert spawn.tolist() == [4, 2, 3, 3]
+    env = make_env("torch_mujoco", spec, compiled, 4, 0, "cpu", EnvConfig())
+    env.write_spawn(torch.tensor([4, 2, 3, 3]))
+    assert env.spawn_levels().tolist() == [4, 2, 3, 3]  # the env hands them to the backend and back
 
 
 def test_episode_stats_definitions():
@@ -130,19 +134,17 @@ def test_episode_stats_definitions():
     assert m["episode_length_s"] == pytest.approx(0.2) and m["reward_terms"] == {"a": 1.5}
 
 
-def test_mjx_mask_reset_path_respawns_only_the_fallen(tmp_path):
-    """The GPU path (reset by mask, no host sync) exercised with MJX on the CPU."""
-    from rma.mjx_fast import MaskReset
-
+def test_fused_mjx_path_respawns_only_the_fallen(tmp_path):
+    """The GPU path (one jitted step with auto-reset by mask, no host sync) exercised with MJX on the CPU."""
     spec, compiled = load_spec(write_spec(tmp_path / "stand.yaml"))
-    env = make_env("mjx", spec, compiled, 16, 0, "cpu", EnvConfig())  # 16 envs: the JIT cache of test_rma_train
-    env._mask_reset = MaskReset(env.backend)
+    env = make_env("mjx", spec, compiled, 16, 0, "cpu", EnvConfig(), fused=True)
     env.reset()
     for _ in range(3):
         env.step(torch.zeros(16, 12))
     lying = torch.tensor([[0.0, 0.0, 0.08]])
     env.backend.set_root_state(lying, torch.tensor([[0.7071, 0.7071, 0.0, 0.0]]), torch.zeros(1, 3),
                                torch.zeros(1, 3), env_ids=[1])
+    env.driver.adopt_backend_state()  # the fused driver owns its state: take the edit over
     step = env.step(torch.zeros(16, 12))
     assert step.dones.nonzero().flatten().tolist() == [1]
     assert env.episode_length[:3].tolist() == [4, 0, 4]

@@ -168,7 +168,7 @@ class Task:
         new = spawn + xp.where(up, 1.0, 0.0) - xp.where(down, 1.0, 0.0)
         top = float(max(self.num_levels - self.promote_levels, 0))  # highest spawn that can still promote
         rand = xp.floor(self.draws(u, "ring")[:, 0] * (top + 1.0))  # solved the top: a random ring (legged_gym)
-        new = xp.where(new > top, rand, xp.maximum(new, 0.0))
+        new = xp.where(new > top, rand, xp.where(new < 0.0, 0.0, new))
         return xp.where(ended, new, spawn)
 
     # ------------------------------------------------------------------ one step
@@ -219,7 +219,7 @@ class Task:
 
     def _clip_total(self, xp, total):
         clip = self.spec.reward_clip_min
-        return total if clip is None else xp.maximum(total, float(clip))
+        return total if clip is None else xp.where(total < float(clip), float(clip), total)
 
     def restart(self, xp, ts: TaskState, reset, u):
         """Zero the episode sums where ``reset`` (bool (N,)), draw those commands, resample due ones."""

@@ -1,0 +1,157 @@
+"""The task layer (rewardspec.task): the fused MJX collector equals the step-by-step path, the JAX policy
+equals torch's, and the episode rules (reward x dt, time-outs, non-finite samples) hold on both."""
+
+import math
+
+import pytest
+import torch
+import yaml
+
+from rma.build import load_spec, make_env
+from rma.config import EnvConfig, ModelConfig
+from rma.env import RMAEnv, make_task
+from rma.fused import jax_policy_params, jax_uniform_source, policy_forward
+from rma.models import ActorCritic
+from rma.normalizer import RunningNormalizer
+from tests.test_rma_env import STAND
+
+N = 8
+
+
+def _spec(tmp_path, name="stand", **changes):
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump({**STAND, **changes}, sort_keys=False))
+    return load_spec(str(path))
+
+
+@pytest.fixture(scope="module")
+def twins(tmp_path_factory):
+    """A fused and a step-by-step env over MJX on the CPU, same seed, same draws (short episodes: time-outs)."""
+    from rewardspec.backends.mjx.backend import MjxBackend
+
+    spec, compiled = _spec(tmp_path_factory.mktemp("twins"), episode_s=0.2)
+    fused = RMAEnv(MjxBackend(spec, N, 0, "cpu", sampler="jax"), compiled, EnvConfig(), "cpu", 0, fused=True)
+    stepwise = RMAEnv(MjxBackend(spec, N, 0, "cpu", sampler="jax"), compiled, EnvConfig(), "cpu", 0, fused=False)
+    return fused, stepwise
+
+
+def _close(a, b, what):
+    torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5, msg=lambda m: f"{what}: {m}")
+
+
+def test_fused_step_equals_stepwise_on_mjx_cpu(twins):
+    fused, stepwise = twins
+    stepwise.driver.uniform = jax_uniform_source(0, N, stepwise.task.num_uniforms, "cpu")
+    for env in twins:
+        env.stats.reset()
+    _close(fused.reset()[0], stepwise.reset()[0], "first obs")
+    g = torch.Generator().manual_seed(3)
+    ended = 0
+    for t in range(15):  # 0.2 s episodes = 10 steps: every env times out (or falls) once
+        a = 2.0 * torch.randn(N, 12, generator=g)
+        f, s = fused.step(a), stepwise.step(a)
+        for name in ("obs", "factors", "rewards"):
+            _close(getattr(f, name), getattr(s, name), f"step {t} {name}")
+        assert torch.equal(f.dones, s.dones) and torch.equal(f.time_outs, s.time_outs), f"step {t}"
+        ended += int(s.dones.sum())
+    assert ended >= N  # the comparison covered resets
+    mf, ms = fused.stats.read(fused.dt, True), stepwise.stats.read(stepwise.dt, True)
+    assert mf.pop("reward_terms") == pytest.approx(ms.pop("reward_terms"), rel=1e-5)
+    assert mf == pytest.approx(ms, rel=1e-5)
+
+
+def test_fused_rollout_replays_step_by_step(twins):
+    """The whole-rollout program (policy inside) gives what the step path gives for its sampled actions."""
+    fused, stepwise = twins
+    model = ActorCritic(fused.obs_dim, fused.factor_dim, 12, ModelConfig(actor_hidden=(32,), critic_hidden=(32,),
+                                                                         encoder_hidden=(16,)))
+    norm_o, norm_f = RunningNormalizer(fused.obs_dim, clip=100.0), RunningNormalizer(19, clip=100.0)
+    fused.driver._key = fused.driver.jax.random.PRNGKey(5)
+    stepwise.driver.uniform = jax_uniform_source(5, N, stepwise.task.num_uniforms, "cpu", acting=True)
+    obs_f, _ = fused.reset()
+    # the reset draws once without an action split: replay that draw with a plain source, then switch
+    plain = jax_uniform_source(5, N, stepwise.task.num_uniforms, "cpu")
+    stepwise.driver.uniform = plain
+    _close(obs_f, stepwise.reset()[0], "first obs")
+    key = fused.driver._key
+    stepwise.driver.uniform = _chain_from(key, stepwise.task.num_uniforms)
+    out, extra, last_obs, _ = fused.driver.rollout(jax_policy_params(model, norm_o, norm_f), 6, "elu", 100.0)
+    for t in range(6):
+        s = stepwise.step(extra["actions"][t])
+        _close(out.obs[t], s.obs, f"rollout step {t} obs")
+        _close(out.reward[t], s.rewards, f"rollout step {t} reward")
+        assert torch.equal(out.done[t], s.dones)
+    _close(last_obs, s.obs, "last obs")
+
+
+def _chain_from(key, k):
+    """The rollout's per-step draws continuing from the driver's key."""
+    import jax
+
+    state = {"key": key}
+
+    def draw():
+        state["key"], _ = jax.random.split(state["key"])  # the action noise
+        state["key"], sub = jax.random.split(state["key"])
+        return torch.from_dlpack(jax.random.uniform(sub, (N, k), jax.numpy.float32)).clone()
+
+    return draw
+
+
+def test_jax_policy_equals_torch():
+    torch.manual_seed(0)
+    model = ActorCritic(20, 19, 12, ModelConfig(actor_hidden=(64, 32), critic_hidden=(64, 32), encoder_hidden=(16,)))
+    norm_o, norm_f = RunningNormalizer(20, clip=5.0), RunningNormalizer(19, clip=5.0)
+    norm_o.update(torch.randn(256, 20) * 3 + 1)
+    norm_f.update(torch.rand(256, 19))
+    obs, factors = torch.randn(10, 20) * 3, torch.rand(10, 19)
+    import jax.numpy as jnp
+
+    mean, value = policy_forward(jnp, jax_policy_params(model, norm_o, norm_f), jnp.asarray(obs.numpy()),
+                                 jnp.asarray(factors.numpy()), "elu", 5.0)
+    with torch.no_grad():
+        dist = model.distribution(norm_o(obs), norm_f(factors))
+        torch.testing.assert_close(torch.from_dlpack(mean), dist.mean, rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(torch.from_dlpack(value), model.value(norm_o(obs), norm_f(factors)),
+                                   rtol=1e-5, atol=1e-5)
+        a = dist.mean + dist.stddev * 0.7  # the JAX log-density formula at eps = 0.7
+        logp = (-0.5 * 0.7 ** 2 - torch.log(dist.stddev) - 0.5 * math.log(2 * math.pi)).sum(-1)
+        torch.testing.assert_close(dist.log_prob(a).sum(-1), logp)
+
+
+def test_reward_is_the_sum_of_terms_times_dt_clipped(tmp_path):
+    spec, compiled = _spec(tmp_path, reward_clip_min=0.0,
+                           rewards={"alive": {"expr": "1.0", "scale": 2.0}, "cost": {"expr": "3.0", "scale": -1.0}})
+    env = make_env("torch_mujoco", spec, compiled, 2, 0, "cpu", EnvConfig())
+    env.reset()
+    step = env.step(torch.zeros(2, 12))
+    _close(step.rewards, torch.zeros(2), "clipped at 0")  # 2 - 3 = -1 per second, clipped below at 0
+    assert env.last_terms["alive"].tolist() == [2.0, 2.0] and env.last_terms["cost"].tolist() == [-3.0, -3.0]
+    spec, compiled = _spec(tmp_path, name="free", rewards={"alive": {"expr": "1.0", "scale": 2.0}})
+    env = make_env("torch_mujoco", spec, compiled, 2, 0, "cpu", EnvConfig())
+    env.reset()
+    _close(env.step(torch.zeros(2, 12)).rewards, torch.full((2,), 2.0 * spec.control.dt), "scale * dt")
+
+
+def test_a_non_finite_reward_resets_the_env_masks_the_sample_and_names_the_term(tmp_path):
+    spec, compiled = _spec(tmp_path, rewards={"ok": {"expr": "1.0", "scale": 1.0},
+                                              "bad": {"expr": "sqrt(base_lin_vel.x - 10.0)", "scale": 1.0}})
+    env = make_env("torch_mujoco", spec, compiled, 3, 0, "cpu", EnvConfig())
+    env.reset()
+    step = env.step(torch.zeros(3, 12))
+    assert (~step.valid).all() and step.dones.all() and not step.time_outs.any()
+    assert torch.isfinite(step.rewards).all() and (step.rewards == 0).all() and torch.isfinite(step.obs).all()
+    assert env.episode_length.tolist() == [0.0, 0.0, 0.0]  # re-spawned
+    assert env.read_nonfinite() == {"reward/bad": 3}
+    m = env.stats.read(env.dt, True)
+    assert m["falls"] == 0 and m["time_outs"] == 0  # neither a fall nor a time-out
+
+
+def test_task_config_errors_are_one_line(tmp_path):
+    spec, compiled = _spec(tmp_path)
+    from rma.errors import RMAError
+
+    with pytest.raises(RMAError, match="env.forward_axis 'w': choose x, y or z"):
+        make_task(compiled, EnvConfig(forward_axis="w"))
+    with pytest.raises(RMAError, match="env.speed_command 'vel_y'"):
+        make_task(compiled, EnvConfig(speed_command="vel_y"))
