@@ -27,6 +27,7 @@ from rma.config import EnvConfig
 from rma.errors import RMAError
 from rma.metrics import EpisodeStats
 from rma.mjx_fast import MaskReset
+from rma.nonfinite import NonfiniteCounter, find_nonfinite
 
 NUM_ACTIONS = 12
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -41,6 +42,7 @@ class Step:
     rewards: torch.Tensor  # sum of the terms * dt
     dones: torch.Tensor  # bool: episode ended (fall or time-out)
     time_outs: torch.Tensor  # bool: ended by time-out only (bootstrapped by PPO)
+    valid: torch.Tensor  # bool: reward, observation and state were finite (else the env was reset, reward 0)
 
 
 class RMAEnv:
@@ -83,7 +85,11 @@ class RMAEnv:
         self.episode_reward = torch.zeros(n, device=dev)
         self.episode_terms = torch.zeros(n, len(self.term_names), device=dev)
         self.episode_max_level = torch.zeros(n, device=dev)
-        self.obs_dim = 3 + 3 + len(self.command_names) + 12 + 12 + NUM_ACTIONS
+        # the observation's blocks in order (name, width); the names of non-finite observations
+        self.obs_blocks = [("projected_gravity", 3), ("base_ang_vel", 3), ("commands", len(self.command_names)),
+                           ("dof_pos", 12), ("dof_vel", 12), ("actions", NUM_ACTIONS)]
+        self.obs_dim = sum(width for _, width in self.obs_blocks)
+        self.nonfinite = NonfiniteCounter(dev)  # per-name counts of non-finite envs (see rma.nonfinite)
         self.factor_dim = int(self._own(backend.env_factors).shape[-1])
         self.history = torch.zeros(n, cfg.history_len, self.obs_dim, device=dev)
         self.stats = EpisodeStats(n, self.term_names, dev)
@@ -116,19 +122,23 @@ class RMAEnv:
         commands = self._command_dict()
         total, terms = self.compiled.reward(state, commands)
         self.last_terms = terms  # scaled per-term values of this step (for plots)
-        rewards = total * self.dt  # legged_gym: scale * dt, so a scale is a rate per second
+        # an env with a non-finite reward, observation or state is counted, reset, and its step is invalid
+        valid, counts = find_nonfinite(terms, total, self._observation(state), self.obs_blocks, state)
+        self.nonfinite.add(valid, counts)
+        rewards = torch.where(valid, total * self.dt, 0.0)  # legged_gym: scale * dt, a scale is a rate per second
         terminated, _ = self.compiled.terminations(state, commands)
-        terminated = terminated.bool()
-        timed_out = (self.episode_length >= self.max_episode_length) & ~terminated
-        dones = terminated | timed_out
+        terminated = terminated.bool() & valid
+        timed_out = (self.episode_length >= self.max_episode_length) & ~terminated & valid
+        dones = terminated | timed_out | ~valid
         self.episode_reward += rewards
-        self.episode_terms += torch.stack([terms[n] for n in self.term_names], dim=-1) * self.dt
-        level = state["terrain_level"]
+        step_terms = torch.stack([terms[n] for n in self.term_names], dim=-1) * self.dt
+        self.episode_terms += torch.where(valid[:, None], step_terms, 0.0)
+        level = torch.where(valid, state["terrain_level"], 0.0)
         self.episode_max_level = torch.maximum(self.episode_max_level, level)
-        speed = state["base_lin_vel"][:, self.forward_index]
+        speed = torch.where(valid, state["base_lin_vel"][:, self.forward_index], 0.0)
         track = (speed - commands[self.speed_command]).abs() if self.speed_command else None
-        self.stats.record_step(speed, track, level, state["height_interval"])
-        self.stats.record_episodes(dones, terminated, timed_out, self.episode_reward,
+        self.stats.record_step(speed, track, level, torch.where(valid, state["height_interval"], 0.0))
+        self.stats.record_episodes(dones & valid, terminated, timed_out, self.episode_reward,
                                    self.episode_length.float(), self.episode_terms)
         if self._end_episodes(dones, terminated):
             state = self._read_state()
@@ -136,7 +146,7 @@ class RMAEnv:
         self.state = state
         obs = self._observe()
         self.history = torch.cat([self.history[:, 1:], obs[:, None]], dim=1)  # newest last
-        return Step(obs, self.factors(), rewards, dones, timed_out)
+        return Step(obs, self.factors(), rewards, dones, timed_out, valid)
 
     # ------------------------------------------------------------------ internals
     def _end_episodes(self, dones: torch.Tensor, terminated: torch.Tensor) -> bool:
@@ -176,8 +186,16 @@ class RMAEnv:
         return {name: self.commands[:, i] for i, name in enumerate(self.command_names)}
 
     def _observe(self) -> torch.Tensor:
-        s, c = self.state, self.cfg
-        obs = torch.cat([
+        obs = self._observation(self.state)
+        if self.cfg.add_noise:  # uniform noise in +-noise (legged_gym's noise_scale_vec)
+            u = torch.rand(obs.shape, generator=self.generator, device=self.device)
+            obs = obs + (2.0 * u - 1.0) * self._noise
+        return torch.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)  # finite even if a re-spawn was not
+
+    def _observation(self, s: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The noise-free observation of state ``s`` with the current commands and actions, blocks in order."""
+        c = self.cfg
+        return torch.cat([
             s["projected_gravity"],
             s["base_ang_vel"] * c.ang_vel_scale,
             self.commands * c.commands_scale,
@@ -185,10 +203,6 @@ class RMAEnv:
             s["dof_vel"] * c.dof_vel_scale,
             self.actions,
         ], dim=-1)
-        if c.add_noise:  # uniform noise in +-noise (legged_gym's noise_scale_vec)
-            u = torch.rand(obs.shape, generator=self.generator, device=self.device)
-            obs = obs + (2.0 * u - 1.0) * self._noise
-        return obs
 
     def _noise_vector(self) -> torch.Tensor:
         c, nc = self.cfg, len(self.command_names)

@@ -28,18 +28,27 @@ class RunningNormalizer(nn.Module):
         return y if self.clip is None else y.clamp(-self.clip, self.clip)
 
     @torch.no_grad()
-    def update(self, x: torch.Tensor) -> None:
-        """Merge the moments of the batch ``x`` (rows are samples) into the running statistics."""
+    def update(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> None:
+        """Merge the moments of the batch ``x`` (rows are samples) into the running statistics.
+
+        Rows that hold a NaN or an infinity, or where ``mask`` (bool, one per row) is False, are
+        left out; a batch with no row left changes nothing.  No host sync.
+        """
         x = x.reshape(-1, x.shape[-1]).to(self.mean.dtype)
+        keep = torch.isfinite(x).all(-1)
+        if mask is not None:
+            keep &= mask.reshape(-1)
+        x = torch.where(keep[:, None], x, 0.0)
         # batch moments: n, sum(x), sum(x^2), all-reduced over ranks under DDP
-        moments = torch.cat([x.new_full((1,), x.shape[0]), x.sum(0), (x * x).sum(0)])
+        moments = torch.cat([keep.sum()[None].to(x.dtype), x.sum(0), (x * x).sum(0)])
         if torch.distributed.is_available() and torch.distributed.is_initialized():
             torch.distributed.all_reduce(moments)
         n_b = moments[0].double()
-        mean_b = moments[1 : 1 + x.shape[1]] / moments[0]  # batch mean
-        var_b = (moments[1 + x.shape[1] :] / moments[0] - mean_b * mean_b).clamp_min(0.0)  # batch variance
+        kept = moments[0].clamp_min(1.0)  # an empty batch: zero moments, weight 0 below
+        mean_b = moments[1 : 1 + x.shape[1]] / kept  # batch mean
+        var_b = (moments[1 + x.shape[1] :] / kept - mean_b * mean_b).clamp_min(0.0)  # batch variance
         total = self.count + n_b  # merged count
-        w_b = (n_b / total).to(self.mean.dtype)  # weight of the batch in the merged mean
+        w_b = (n_b / total.clamp_min(1.0)).to(self.mean.dtype)  # weight of the batch in the merged mean
         delta = mean_b - self.mean
         self.mean += w_b * delta  # merged mean (parallel-variance formula)
         # merged variance: weighted variances plus the spread of the two means

@@ -5,13 +5,19 @@ Usage per iteration (see :mod:`rma.runner`)::
     for _ in range(num_steps_per_env):
         actions = ppo.act(obs, factors)
         obs, factors, rewards, dones, time_outs = env.step(actions) ...
-        ppo.process_env_step(rewards, dones, time_outs)
+        ppo.process_env_step(rewards, dones, time_outs, valid)
     ppo.compute_returns(obs, factors)
     losses = ppo.update()
 
 All tensors stay on the device; ``update`` returns tensors (read them once per
 iteration for logging).  Under DDP, gradients and the KL are all-reduced so
 every rank takes the same optimiser step.
+
+Invalid samples (``valid`` False: the env step went non-finite, see
+:mod:`rma.nonfinite`) are stored with reward 0, cut the GAE recursion like a
+time-out at the state before them, and have weight 0 in the advantage
+normalisation and in every loss (weighted means).  A rollout without one valid
+sample (on any rank) makes no update at all.
 """
 
 from __future__ import annotations
@@ -32,12 +38,17 @@ class RolloutStorage:
         self.obs, self.factors = buf(obs_dim), buf(factor_dim)
         self.actions, self.mu, self.sigma = buf(num_actions), buf(num_actions), buf(num_actions)
         self.log_probs, self.values, self.rewards, self.dones = buf(), buf(), buf(), buf()
+        self.valid = buf()  # 1.0 where the step was finite, 0.0 where its sample must not be learnt from
         self.returns, self.advantages = buf(), buf()
         self.num_steps, self.step = num_steps, 0
 
 
-def gae(rewards, values, dones, last_values, gamma: float, lam: float):
-    """Generalised advantage estimation over (T, N) tensors; returns (returns, advantages)."""
+def gae(rewards, values, dones, last_values, gamma: float, lam: float, valid=None):
+    """Generalised advantage estimation over (T, N) tensors; returns (returns, advantages).
+
+    ``valid`` (T, N), 1.0/0.0: an invalid sample gets advantage 0, so the sample before it
+    bootstraps from V(s_t) alone, as at a time-out (the env was reset there: ``dones`` is 1).
+    """
     advantages = torch.zeros_like(rewards)
     running = torch.zeros_like(last_values)
     for t in reversed(range(rewards.shape[0])):
@@ -45,6 +56,8 @@ def gae(rewards, values, dones, last_values, gamma: float, lam: float):
         not_done = 1.0 - dones[t]  # no bootstrap across an episode end
         delta = rewards[t] + gamma * next_values * not_done - values[t]  # TD error
         running = delta + gamma * lam * not_done * running  # A_t = delta_t + gamma*lam*A_{t+1}
+        if valid is not None:
+            running = running * valid[t]  # an invalid step carries nothing back
         advantages[t] = running
     return advantages + values, advantages  # R_t = A_t + V(s_t)
 
@@ -72,12 +85,17 @@ class PPO:
         return actions
 
     @torch.no_grad()
-    def process_env_step(self, rewards: torch.Tensor, dones: torch.Tensor, time_outs: torch.Tensor) -> None:
-        """Store the step's rewards/dones; bootstrap time-outs with V(s_t) as rsl_rl does."""
+    def process_env_step(self, rewards: torch.Tensor, dones: torch.Tensor, time_outs: torch.Tensor,
+                         valid: torch.Tensor | None = None) -> None:
+        """Store the step's rewards/dones/validity; bootstrap time-outs with V(s_t) as rsl_rl does."""
         s, t = self.storage, self.storage.step
         # a time-out is not a failure: add the discounted value the episode would have gone on to earn
-        s.rewards[t] = rewards + self.cfg.gamma * s.values[t] * time_outs.float()
-        s.dones[t] = dones.float()
+        reward = rewards + self.cfg.gamma * s.values[t] * time_outs.float()
+        if valid is None:
+            valid = torch.ones(dones.shape, dtype=torch.bool, device=dones.device)
+        s.rewards[t] = torch.where(valid, reward, 0.0)  # an invalid reward never reaches the returns
+        s.dones[t] = torch.where(valid, dones.float(), 1.0)  # an invalid step ended (reset) its episode
+        s.valid[t] = valid.float()
         s.step += 1
 
     @torch.no_grad()
@@ -85,14 +103,25 @@ class PPO:
         """GAE returns/advantages for the filled rollout; advantages normalised over the whole batch."""
         s = self.storage
         last_values = self.model.value(last_obs, last_factors)
-        s.returns, adv = gae(s.rewards, s.values, s.dones, last_values, self.cfg.gamma, self.cfg.lam)
-        s.advantages = (adv - adv.mean()) / (adv.std() + 1e-8)  # per-batch advantage normalisation
+        s.returns, adv = gae(s.rewards, s.values, s.dones, last_values, self.cfg.gamma, self.cfg.lam, s.valid)
+        # per-batch advantage normalisation over the valid samples only (mean and unbiased std)
+        n = s.valid.sum()
+        mean = (adv * s.valid).sum() / n.clamp_min(1.0)
+        std = (((adv - mean) * s.valid).square().sum() / (n - 1.0).clamp_min(1.0)).sqrt()
+        s.advantages = torch.where(s.valid > 0, (adv - mean) / (std + 1e-8), 0.0)
 
-    def update(self) -> dict[str, torch.Tensor]:
-        """Run the PPO epochs over minibatches; returns mean losses (tensors) and resets the storage."""
+    def update(self) -> dict[str, torch.Tensor | None]:
+        """Run the PPO epochs over minibatches; returns mean losses (tensors) and resets the storage.
+
+        Without a valid sample in the rollout (on every rank) nothing is updated and the losses are None.
+        """
         cfg, s = self.cfg, self.storage
-        flat = {k: getattr(s, k).flatten(0, 1) for k in
-                ("obs", "factors", "actions", "log_probs", "values", "returns", "advantages", "mu", "sigma")}
+        s.step = 0
+        if self._global_valid_count() == 0:  # the one host read of the rollout's validity
+            return {"surrogate": None, "value": None, "entropy": None, "kl": None,
+                    "learning_rate": torch.tensor(self.learning_rate), "noise_std": self.model.std.detach().mean()}
+        flat = {k: getattr(s, k).flatten(0, 1) for k in ("obs", "factors", "actions", "log_probs", "values",
+                                                          "returns", "advantages", "mu", "sigma", "valid")}
         batch = flat["obs"].shape[0]
         mb_size = batch // cfg.num_mini_batches
         sums = {k: torch.zeros((), device=self.device) for k in ("surrogate", "value", "entropy", "kl")}
@@ -105,24 +134,35 @@ class PPO:
                 for k in sums:
                     sums[k] += losses[k]
                 updates += 1
-        s.step = 0
         out = {k: v / updates for k, v in sums.items()}
         out["learning_rate"] = torch.tensor(self.learning_rate)
         out["noise_std"] = self.model.std.detach().mean()
         return out
 
+    def _global_valid_count(self) -> float:
+        """Valid samples in the stored rollout, summed over DDP ranks (so every rank decides alike)."""
+        n = self.storage.valid.sum()
+        if torch.distributed.is_available() and torch.distributed.is_initialized():
+            torch.distributed.all_reduce(n)
+        return float(n)
+
     def _minibatch_step(self, mb: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         cfg = self.cfg
+        weight = mb["valid"]  # 1.0 valid, 0.0 invalid: every mean below is weighted by it
+
+        def mean(x: torch.Tensor) -> torch.Tensor:
+            return torch.where(weight > 0, x, 0.0).sum() / weight.sum().clamp_min(1.0)
+
         dist = self.model.distribution(mb["obs"], mb["factors"])
         log_prob = dist.log_prob(mb["actions"]).sum(-1)
         value = self.model.value(mb["obs"], mb["factors"])
-        entropy = dist.entropy().sum(-1).mean()
+        entropy = mean(dist.entropy().sum(-1))
         with torch.no_grad():
             # KL(old || new) of the two diagonal Gaussians, averaged over the minibatch
             sigma_new, sigma_old = dist.stddev, mb["sigma"]
-            kl = (torch.log(sigma_new / sigma_old)
-                  + (sigma_old.square() + (mb["mu"] - dist.mean).square()) / (2.0 * sigma_new.square())
-                  - 0.5).sum(-1).mean()
+            kl = mean((torch.log(sigma_new / sigma_old)
+                       + (sigma_old.square() + (mb["mu"] - dist.mean).square()) / (2.0 * sigma_new.square())
+                       - 0.5).sum(-1))
             if torch.distributed.is_available() and torch.distributed.is_initialized():
                 torch.distributed.all_reduce(kl)  # one LR decision for every rank
                 kl /= torch.distributed.get_world_size()
@@ -131,13 +171,13 @@ class PPO:
         ratio = torch.exp(log_prob - mb["log_probs"])  # pi_new(a|s) / pi_old(a|s)
         surr = -mb["advantages"] * ratio  # unclipped surrogate (negated: we minimise)
         surr_clipped = -mb["advantages"] * ratio.clamp(1.0 - cfg.clip_param, 1.0 + cfg.clip_param)  # clipped one
-        surrogate = torch.max(surr, surr_clipped).mean()  # pessimistic bound of the two
+        surrogate = mean(torch.max(surr, surr_clipped))  # pessimistic bound of the two
         if cfg.use_clipped_value_loss:
             # value moves at most clip_param from the rollout's estimate; take the worse of both errors
             v_clipped = mb["values"] + (value - mb["values"]).clamp(-cfg.clip_param, cfg.clip_param)
-            value_loss = torch.max((value - mb["returns"]).square(), (v_clipped - mb["returns"]).square()).mean()
+            value_loss = mean(torch.max((value - mb["returns"]).square(), (v_clipped - mb["returns"]).square()))
         else:
-            value_loss = (value - mb["returns"]).square().mean()  # plain regression to the returns
+            value_loss = mean((value - mb["returns"]).square())  # plain regression to the returns
         loss = surrogate + cfg.value_loss_coef * value_loss - cfg.entropy_coef * entropy  # total objective
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()

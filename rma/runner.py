@@ -9,6 +9,13 @@ count from ``latest.pt``, and the curriculum's spawn rings (same env count).
 (Backend simulators cannot be snapshotted, so a resumed run re-spawns its
 envs and re-seeds the backend with ``seed + iteration``; the trainer's own
 RNG continues exactly.)
+
+Non-finite values (see :mod:`rma.nonfinite`): each iteration logs ``nonfinite_total``
+(env-steps reset for a NaN/inf) and ``nonfinite/<name>`` per culprit.  After an update
+that leaves a network weight non-finite, or ``NONFINITE_PATIENCE`` iterations in which
+every env step of every rank was non-finite (the teacher makes no update then), the run
+stops with a one-line :class:`RMAError`; ``latest.pt`` then holds the last good weights
+(a checkpoint with non-finite weights is never written).
 """
 
 from __future__ import annotations
@@ -22,10 +29,13 @@ from rma import checkpoint
 from rma.config import TrainConfig, to_dict
 from rma.distributed import Dist, broadcast_module
 from rma.env import RMAEnv
+from rma.errors import RMAError
 from rma.logger import RunLogger
 from rma.models import ActorCritic
 from rma.normalizer import RunningNormalizer
 from rma.ppo import PPO
+
+NONFINITE_PATIENCE = 3  # iterations with every env non-finite before the run stops
 
 
 class Loop:
@@ -39,6 +49,7 @@ class Loop:
         self.iteration = 0
         self.total_steps = 0
         self.device = env.device
+        self.nonfinite_streak = 0  # consecutive iterations in which every env step was non-finite
 
     @property
     def latest_path(self) -> str:
@@ -47,19 +58,29 @@ class Loop:
 
     def learn(self) -> dict:
         """Train until ``cfg.iterations`` (total, counting resumed ones) or ``max_minutes``; returns last metrics."""
+        steps_per_iter = self.env.num_envs * self.steps_per_env * self.dist.world_size
+        try:
+            return self._learn(steps_per_iter)
+        finally:
+            self.logger.close()
+
+    def _learn(self, steps_per_iter: int) -> dict:
         cfg = self.cfg
         metrics: dict = {}
         last_save = time.time()
-        steps_per_iter = self.env.num_envs * self.steps_per_env * self.dist.world_size
         while self.iteration < cfg.iterations:
             t0 = time.time()
+            self.env.nonfinite.reset()
             metrics = self.train_iteration()
+            nonfinite = self.env.nonfinite.read()
             took = time.time() - t0
             self.iteration += 1
             self.total_steps += steps_per_iter
             metrics.update(steps=self.total_steps, wall_s=round(time.time() - self.t_start, 2),
-                           steps_per_s=steps_per_iter / max(took, 1e-9))
+                           steps_per_s=steps_per_iter / max(took, 1e-9),
+                           nonfinite_total=nonfinite["nonfinite_total"], nonfinite=nonfinite["by_name"])
             self.logger.log(self.iteration - 1, metrics)
+            self._check_finite(nonfinite, steps_per_iter)
             elapsed = time.time() - self.t_start
             # stop if the next iteration (and a checkpoint) would not fit in the allowed wall time
             stop = cfg.max_minutes > 0 and elapsed + 1.5 * took > cfg.max_minutes * 60
@@ -74,16 +95,37 @@ class Loop:
                     print(f"rma: stopping after {elapsed / 60:.1f} min (--max-minutes {cfg.max_minutes}); "
                           f"resume with --resume {cfg.run_dir}", flush=True)
                 break
-        self.logger.close()
         return metrics
 
-    def _agree(self, stop: bool) -> bool:
-        """Under DDP every rank must stop at the same iteration: stop if any rank wants to."""
+    def _check_finite(self, nonfinite: dict, steps_per_iter: int) -> None:
+        """Stop (one-line RMAError) on non-finite weights, or after NONFINITE_PATIENCE all-non-finite iterations."""
+        bad = checkpoint.nonfinite_weights(self.payload())
+        if bad:  # identical on every rank (the same all-reduced update)
+            raise RMAError(f"iteration {self.iteration - 1}: the update made weights non-finite "
+                           f"({', '.join(bad[:3])}); {self.latest_path} keeps the last good ones "
+                           f"(resume with a smaller learning rate)")
+        everything = nonfinite["nonfinite_total"] == nonfinite["samples"] > 0
+        self.nonfinite_streak = self.nonfinite_streak + 1 if self._agree(everything, every=True) else 0
+        if self.nonfinite_streak < NONFINITE_PATIENCE:
+            return
+        cfg = self.cfg
+        # those iterations made no update: roll the count back and save the weights they started from
+        self.iteration -= self.nonfinite_streak
+        self.total_steps -= self.nonfinite_streak * steps_per_iter
+        self.save()
+        names = ", ".join(f"{name} {count}" for name, count in list(nonfinite["by_name"].items())[:3])
+        raise RMAError(f"every env step was non-finite for {self.nonfinite_streak} iterations (in the last, of "
+                       f"{nonfinite['samples']} env-steps: {names}); saved the last good checkpoint "
+                       f"{self.latest_path} (iteration {self.iteration}); fix the spec, then --resume {cfg.run_dir}")
+
+    def _agree(self, flag: bool, every: bool = False) -> bool:
+        """Under DDP every rank must decide alike: True if any rank says so (all ranks with ``every``)."""
         if self.dist.world_size <= 1:
-            return stop
-        flag = torch.tensor([1.0 if stop else 0.0], device=self.device)
-        torch.distributed.all_reduce(flag, op=torch.distributed.ReduceOp.MAX)
-        return bool(flag.item())
+            return flag
+        value = torch.tensor([1.0 if flag else 0.0], device=self.device)
+        op = torch.distributed.ReduceOp.MIN if every else torch.distributed.ReduceOp.MAX
+        torch.distributed.all_reduce(value, op=op)
+        return bool(value.item())
 
     def save(self, keep: bool = False) -> None:
         """Write ``latest.pt`` (and ``model_<iteration>.pt`` when ``keep``) on the main rank."""
@@ -168,13 +210,13 @@ class TeacherRunner(Loop):
                 obs_n, fac_n = self._normalise(self.obs, self.factors, update=True)
                 actions = self.ppo.act(obs_n, fac_n)
                 step = env.step(actions)
-                self.ppo.process_env_step(step.rewards, step.dones, step.time_outs)
+                self.ppo.process_env_step(step.rewards, step.dones, step.time_outs, step.valid)
                 reward_sum += step.rewards.sum()
                 self.obs, self.factors = step.obs, step.factors
             self.ppo.compute_returns(*self._normalise(self.obs, self.factors, update=False))
         losses = self.ppo.update()
         metrics = env.stats.read(env.dt, bool(env.speed_command))
         metrics["mean_reward"] = float(reward_sum) / (env.num_envs * self.steps_per_env)
-        metrics.update({k: float(v) for k, v in losses.items()})
+        metrics.update({k: None if v is None else float(v) for k, v in losses.items()})
         metrics["nonfinite_resets"] = int(getattr(env.backend, "num_nonfinite_resets", 0))
         return metrics

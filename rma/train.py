@@ -1,4 +1,8 @@
-"""``rma train``: resolve the config (flags, ``--set``, or a run to resume), build the env, run a phase."""
+"""``rma train``: resolve the config (flags, ``--set``, or a run to resume), build the env, run a phase.
+
+The main rank locks the run directory (:func:`rma.rundir.lock`) before reading or writing anything
+there, so one trainer at a time owns it; the other ranks wait for its verdict.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +12,7 @@ import time
 
 import torch
 
-from rma import checkpoint
+from rma import checkpoint, rundir
 from rma.build import load_spec, make_env
 from rma.config import (
     TrainConfig,
@@ -44,9 +48,6 @@ def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> Train
             setattr(cfg, key, flags[key])
     if flags.get("run_dir") and not resume:
         cfg.run_dir = flags["run_dir"]
-        if os.path.isfile(os.path.join(cfg.run_dir, "config.json")):
-            raise RMAError(f"--run-dir {cfg.run_dir}: already holds a run; continue it with --resume "
-                           f"{cfg.run_dir} or choose another directory")
     apply_overrides(cfg, overrides)
     if cfg.phase not in ("teacher", "student"):
         raise RMAError(f"--phase {cfg.phase!r}: choose teacher or student")
@@ -66,13 +67,47 @@ def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> Train
     return cfg
 
 
+def claim_run_dir(cfg: TrainConfig, resume: str) -> rundir.RunDirLock:
+    """Lock ``cfg.run_dir`` for this trainer, then check it holds (resume) or not (fresh) a run; clean stale tmps."""
+    lock = rundir.lock(cfg.run_dir)
+    try:
+        if not resume and os.path.isfile(os.path.join(cfg.run_dir, "config.json")):
+            raise RMAError(f"--run-dir {cfg.run_dir}: already holds a run; continue it with --resume "
+                           f"{cfg.run_dir} or choose another directory")
+        rundir.remove_stale_tmp(cfg.run_dir, os.path.join(cfg.run_dir, "checkpoints"))
+    except BaseException:
+        lock.release()
+        raise
+    return lock
+
+
+def _claim_on_main(cfg: TrainConfig, resume: str, dist, device: str) -> rundir.RunDirLock | None:
+    """The main rank claims the run dir; under DDP every rank learns whether it did (and fails with it)."""
+    lock, error = None, None
+    if dist.is_main:
+        try:
+            lock = claim_run_dir(cfg, resume)
+        except RMAError as exc:
+            error = exc
+    if dist.world_size > 1:
+        ok = torch.tensor([0.0 if error else 1.0], device=device)
+        torch.distributed.broadcast(ok, src=0)
+        if not dist.is_main and not ok.item():
+            raise RMAError(f"run dir {cfg.run_dir}: rank 0 could not claim it (its error says why)")
+    if error:
+        raise error
+    return lock
+
+
 def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = False) -> dict:
     """Run ``rma train``; returns the last iteration's metrics (rank 0's)."""
     t_start = time.time()
     cfg = resolve_config(flags, overrides, resume)
     dist = init(cfg.device)
+    lock = None
     try:
         device = rank_device(cfg.device, dist)
+        lock = _claim_on_main(cfg, resume, dist, device)
         set_torch_threads(cfg.torch_threads, device)
         spec, compiled = load_spec(cfg.spec)
         ckpt = None
@@ -100,7 +135,11 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
 
             runner = StudentRunner(cfg, env, dist, logger, t_start, teacher, cfg.teacher)
         if ckpt:
-            runner.restore(ckpt)
+            try:
+                runner.restore(ckpt)
+            except (RuntimeError, KeyError, TypeError, ValueError) as exc:
+                first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+                raise RMAError(f"--resume {resume}: latest.pt does not fit this config ({first[:160]})") from None
             if dist.world_size > 1:  # ranks must not share one restored stream
                 torch.manual_seed(seed)
         if dist.is_main and not quiet:
@@ -112,4 +151,6 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
             torch.distributed.barrier()
         return metrics
     finally:
+        if lock is not None:
+            lock.release()
         shutdown(dist)
