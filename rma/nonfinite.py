@@ -78,7 +78,7 @@ class NonfiniteCounter:
         self.samples += int(valid.shape[0])
 
     def read(self) -> dict:
-        """``nonfinite_total`` (invalid env-steps of the window), ``samples`` and ``by_name`` (counts > 0, largest first)."""
+        """``nonfinite_total`` (env-steps invalid), ``samples``, ``by_name`` (counts > 0, largest first)."""
         values = torch.cat([self.invalid[None], self.counts]).tolist()  # the one host transfer
         by_name = {n: c for n, c in zip(self.names, values[1:], strict=True) if c}
         return {"nonfinite_total": values[0], "samples": self.samples,
