@@ -168,7 +168,8 @@ class PPO:
                 kl /= torch.distributed.get_world_size()
         if cfg.schedule == "adaptive":
             self._adapt_learning_rate(kl)
-        ratio = torch.exp(log_prob - mb["log_probs"])  # pi_new(a|s) / pi_old(a|s)
+        # pi_new(a|s) / pi_old(a|s); 1 on invalid samples, so no inf (and no NaN gradient) can come from them
+        ratio = torch.exp(torch.where(weight > 0, log_prob - mb["log_probs"], 0.0))
         surr = -mb["advantages"] * ratio  # unclipped surrogate (negated: we minimise)
         surr_clipped = -mb["advantages"] * ratio.clamp(1.0 - cfg.clip_param, 1.0 + cfg.clip_param)  # clipped one
         surrogate = mean(torch.max(surr, surr_clipped))  # pessimistic bound of the two

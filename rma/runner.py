@@ -191,6 +191,11 @@ class TeacherRunner(Loop):
         return {"model": self.model.state_dict(), "obs_normalizer": self.obs_norm.state_dict(),
                 "factor_normalizer": self.factor_norm.state_dict(), "optimizer": self.ppo.state_dict()}
 
+    def _normalizer_copies(self) -> dict:
+        """Copies of both normalisers' state dicts (``obs``, ``factor``)."""
+        return {"obs": {k: v.clone() for k, v in self.obs_norm.state_dict().items()},
+                "factor": {k: v.clone() for k, v in self.factor_norm.state_dict().items()}}
+
     def _normalise(self, obs: torch.Tensor, factors: torch.Tensor, update: bool):
         if update:
             self.obs_norm.update(obs)
@@ -205,6 +210,7 @@ class TeacherRunner(Loop):
         env.stats.reset()
         reward_sum = torch.zeros((), device=self.device)
         self.model.train()
+        norms = self._normalizer_copies()  # restored if the rollout has no valid sample
         with torch.no_grad():
             for _ in range(self.steps_per_env):
                 obs_n, fac_n = self._normalise(self.obs, self.factors, update=True)
@@ -215,6 +221,9 @@ class TeacherRunner(Loop):
                 self.obs, self.factors = step.obs, step.factors
             self.ppo.compute_returns(*self._normalise(self.obs, self.factors, update=False))
         losses = self.ppo.update()
+        if losses["surrogate"] is None:  # not one valid sample: the iteration leaves the networks as they were
+            self.obs_norm.load_state_dict(norms["obs"])
+            self.factor_norm.load_state_dict(norms["factor"])
         metrics = env.stats.read(env.dt, bool(env.speed_command))
         metrics["mean_reward"] = float(reward_sum) / (env.num_envs * self.steps_per_env)
         metrics.update({k: None if v is None else float(v) for k, v in losses.items()})
