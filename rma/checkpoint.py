@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import stat
+import warnings
 
 import torch
 
@@ -74,7 +75,8 @@ def load(path: str) -> dict:
     if info.st_size > MAX_BYTES:
         raise RMAError(f"checkpoint {path}: {info.st_size} bytes, more than the {MAX_BYTES} a checkpoint may have")
     try:
-        with open(path, "rb") as fh:
+        with open(path, "rb") as fh, warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # torch's notes on foreign pickles would be a second stderr line
             ckpt = torch.load(fh, map_location="cpu", weights_only=True)
     except Exception as exc:  # any failure to parse a foreign or truncated file is one line, whatever its type
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
