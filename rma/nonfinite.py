@@ -14,6 +14,8 @@ Names of what went non-finite (the ``nonfinite/<name>`` columns of ``metrics.csv
 
 from __future__ import annotations
 
+import functools
+import itertools
 from collections.abc import Mapping, Sequence
 
 import torch
@@ -28,30 +30,41 @@ def find_nonfinite(terms: Mapping[str, torch.Tensor], total: torch.Tensor, obs: 
     ``obs_blocks`` = ``[(name, width), ...]`` covering its D columns in order; ``state``: field ->
     (N, ...).  Returns ``valid`` (bool (N,), True where everything is finite) and ``counts``: for
     every name of the module docstring, a 0-d int64 tensor, the number of envs where it is not
-    finite.  All on the input device; nothing is read back to the host.
+    finite.  All on the input device; nothing is read back to the host.  About a dozen tensor ops
+    whatever the number of names: everything is checked as one (N, columns) matrix.
     """
     num_envs = obs.shape[0]
-    names: list[str] = []
-    finite: list[torch.Tensor] = []  # per name, bool (N,): every entry of that env finite
-
-    def add(name: str, x: torch.Tensor) -> None:
-        names.append(name)
-        finite.append(torch.isfinite(x).reshape(num_envs, -1).all(-1))
-
-    for name, value in terms.items():
-        add(f"term/{name}", value)
-    terms_ok = torch.stack(finite, dim=-1).all(-1) if finite else torch.isfinite(total)
-    names.append("reward_sum")
-    finite.append(torch.isfinite(total) | ~terms_ok)  # blamed on the terms where one of them is not finite
-    for (name, width), block in zip(obs_blocks, obs.split([w for _, w in obs_blocks], dim=-1), strict=True):
+    names = [f"term/{n}" for n in terms] + ["reward_sum"]
+    parts = [*(t.reshape(num_envs, 1) for t in terms.values()), total.reshape(num_envs, 1)]
+    widths = [1] * len(parts)
+    for name, width in obs_blocks:
         if width:
-            add(f"obs/{name}", block)
+            names.append(f"obs/{name}")
+            widths.append(width)
+    parts.append(obs)
     for name, value in state.items():
-        add(f"state/{name}", value)
-    ok = torch.stack(finite, dim=-1)  # (N, names)
-    valid = ok.all(-1)  # (the reward_sum entry is only relaxed where a term is already not finite)
-    counts = (~ok).sum(0)  # (names,) int64
-    return valid, dict(zip(names, counts.unbind(), strict=True))
+        names.append(f"state/{name}")
+        parts.append(value.reshape(num_envs, -1))
+        widths.append(parts[-1].shape[1])
+    if sum(widths) != sum(p.shape[1] for p in parts):
+        raise ValueError(f"obs_blocks cover {sum(w for _, w in obs_blocks)} columns, obs has {obs.shape[1]}")
+    bad = ~torch.isfinite(torch.cat([p.float() for p in parts], dim=-1))  # (N, columns)
+    # per env and name: bad columns of that name = difference of the running count at its two ends
+    running = torch.nn.functional.pad(bad.cumsum(-1), (1, 0))  # (N, 1 + columns), running[:, 0] = 0
+    ends = _segment_ends(tuple(widths), bad.device)  # (1 + names,) column offsets 0, w0, w0 + w1, ...
+    at_ends = running.index_select(-1, ends)
+    per_name = (at_ends[:, 1:] - at_ends[:, :-1]) > 0  # (N, names)
+    num_terms = len(terms)
+    # reward_sum is only blamed where every term is finite (else the term is the culprit)
+    per_name[:, num_terms] &= ~per_name[:, :num_terms].any(-1)
+    valid = ~per_name.any(-1) & torch.isfinite(total)
+    return valid, dict(zip(names, per_name.sum(0).unbind(), strict=True))
+
+
+@functools.lru_cache(maxsize=16)
+def _segment_ends(widths: tuple[int, ...], device: torch.device) -> torch.Tensor:
+    """Column offsets ``[0, w0, w0 + w1, ...]`` of consecutive names of ``widths`` on ``device`` (built once)."""
+    return torch.tensor([0, *itertools.accumulate(widths)], dtype=torch.long).to(device)
 
 
 class NonfiniteCounter:
