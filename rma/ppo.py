@@ -14,7 +14,7 @@ iteration for logging).  Under DDP, gradients and the KL are all-reduced so
 every rank takes the same optimiser step.
 
 Invalid samples (``valid`` False: the env step went non-finite, see
-:mod:`rma.nonfinite`) are stored with reward 0, cut the GAE recursion like a
+:mod:`rewardspec.task`) are stored with reward 0, cut the GAE recursion like a
 time-out at the state before them, and have weight 0 in the advantage
 normalisation and in every loss (weighted means).  A rollout without one valid
 sample (on any rank) makes no update at all.
@@ -97,6 +97,28 @@ class PPO:
         s.dones[t] = torch.where(valid, dones.float(), 1.0)  # an invalid step ended (reset) its episode
         s.valid[t] = valid.float()
         s.step += 1
+
+    @torch.no_grad()
+    def store_rollout(self, obs, factors, actions, log_probs, values, mu, sigma, rewards, dones, time_outs,
+                      valid=None) -> None:
+        """Fill the storage with a whole ``(T, N, ...)`` rollout (a fused collector's), as ``act`` +
+        ``process_env_step`` would have step by step (``valid`` bool (T, N), None: all valid)."""
+        s = self.storage
+        s.obs.copy_(obs)
+        s.factors.copy_(factors)
+        s.actions.copy_(actions)
+        s.log_probs.copy_(log_probs)
+        s.values.copy_(values)
+        s.mu.copy_(mu)
+        s.sigma.copy_(sigma)
+        # a time-out is not a failure: add the discounted value the episode would have gone on to earn
+        reward = rewards + self.cfg.gamma * values * time_outs.float()
+        if valid is None:
+            valid = torch.ones(dones.shape, dtype=torch.bool, device=dones.device)
+        s.rewards.copy_(torch.where(valid, reward, 0.0))  # an invalid reward never reaches the returns
+        s.dones.copy_(torch.where(valid, dones.float(), 1.0))  # an invalid step ended (reset) its episode
+        s.valid.copy_(valid.float())
+        s.step = s.num_steps
 
     @torch.no_grad()
     def compute_returns(self, last_obs: torch.Tensor, last_factors: torch.Tensor) -> None:

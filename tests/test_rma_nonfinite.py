@@ -16,7 +16,6 @@ from rma import checkpoint
 from rma.config import TrainConfig
 from rma.errors import RMAError
 from rma.models import ActorCritic
-from rma.nonfinite import NonfiniteCounter, find_nonfinite
 from rma.normalizer import RunningNormalizer
 from rma.ppo import PPO
 from rma.train import train
@@ -38,25 +37,26 @@ def rows(run_dir):
         return list(csv.DictReader(fh))
 
 
-def test_find_nonfinite_names_each_culprit():
-    terms = {"a": torch.tensor([1.0, NAN, 1.0, 1.0, 3e38]), "b": torch.tensor([0.0, 0.0, 0.0, 0.0, 3e38])}
-    total = terms["a"] + terms["b"]  # env 4: two finite terms overflow to inf
-    obs = torch.zeros(5, 5)
-    obs[2, 3] = INF  # block "y" (columns 2..4)
-    state = {"p": torch.zeros(5, 3), "h": torch.zeros(5)}
-    state["p"][3, 0] = NAN
-    state["p"][1, 2] = -INF  # env 1 is bad twice: term a and state p
-    valid, counts = find_nonfinite(terms, total, obs, [("x", 2), ("y", 3), ("empty", 0)], state)
-    assert valid.tolist() == [True, False, False, False, False]
-    got = {k: int(v) for k, v in counts.items()}
-    assert got == {"term/a": 1, "term/b": 0, "reward_sum": 1, "obs/x": 0, "obs/y": 1, "state/p": 2, "state/h": 0}
-    counter = NonfiniteCounter("cpu")
-    counter.add(valid, counts)
-    counter.add(valid, counts)
-    out = counter.read()
-    assert out["nonfinite_total"] == 8 and out["samples"] == 10
-    assert out["by_name"] == {"state/p": 4, "term/a": 2, "reward_sum": 2, "obs/y": 2}
-    assert list(out["by_name"])[0] == "state/p"  # largest first: the progress line names it
+def test_env_step_masks_resets_and_names_a_nonfinite_term(tmp_path):
+    """rma.env over the task layer: a NaN term makes the step invalid, its reward 0, counted by name."""
+    import rewardspec
+    from rma.build import make_env
+    from rma.config import EnvConfig
+
+    spec = rewardspec.load(spec_with(tmp_path, "sqrt", "sqrt(base_lin_vel.x)"))
+    env = make_env("torch_mujoco", spec, rewardspec.compile(spec, target="torch"), 8, 0, "cpu", EnvConfig())
+    env.reset()
+    valid_steps, invalid = 0, []
+    for _ in range(20):
+        step = env.step(torch.randn(8, 12))
+        assert torch.isfinite(step.obs).all() and torch.isfinite(step.rewards).all()
+        assert (step.rewards[~step.valid] == 0).all() and step.dones[~step.valid].all()  # reset, reward 0
+        valid_steps += int(step.valid.sum())
+        invalid.append(~step.valid)
+    counts = env.read_nonfinite()
+    assert counts["samples"] == 160 and counts["nonfinite_total"] == int(torch.stack(invalid).sum()) > 0
+    assert counts["by_name"]["reward/bad"] == counts["nonfinite_total"] and 0 < valid_steps < 160
+    assert env.read_nonfinite()["nonfinite_total"] == 0  # a read zeroes the window
 
 
 def _filled_ppo(seed, invalid, garbage_reward):
@@ -143,9 +143,9 @@ def test_training_on_a_sometimes_nan_reward_keeps_nan_out_of_ppo(tmp_path, monke
            "run_dir": str(run)}, SMALL, quiet=True)
     assert seen and all(seen)  # every minibatch PPO saw was finite
     got = rows(run)
-    assert len(got) == 3 and sum(int(r["nonfinite/term/bad"]) for r in got) > 0
+    assert len(got) == 3 and sum(int(r["nonfinite/reward/bad"]) for r in got) > 0
     for r in got:
-        assert int(r["nonfinite_total"]) >= int(r["nonfinite/term/bad"])
+        assert int(r["nonfinite_total"]) >= int(r["nonfinite/reward/bad"])
         assert all(math.isfinite(float(r[k])) for k in ("surrogate", "value", "entropy", "kl", "mean_reward"))
     assert checkpoint.load(str(run))["iteration"] == 3  # finite weights (load checks)
 
@@ -158,18 +158,20 @@ def test_nan_from_iteration_2_stops_with_the_weights_from_before(tmp_path, monke
 
     def make_env_going_nan(*args, **kwargs):
         env = make_env(*args, **kwargs)
-        reward, calls = env.compiled.reward, [0]
+        compiled, calls = env.task.compiled, [0]
 
-        def nan_after_two_iterations(state, commands):
-            calls[0] += 1
-            total, terms = reward(state, commands)
-            if calls[0] > 2 * 24:  # the first two rollouts of 24 steps stay finite
-                terms = {**terms, "upright": terms["upright"] * NAN}
-                total = total * NAN
-            return total, terms
+        class GoingNan:  # the compiled spec, with the term "upright" NaN from the third rollout on
+            def __getattr__(self, name):
+                return getattr(compiled, name)
 
-        env.compiled = type("Compiled", (), {"reward": staticmethod(nan_after_two_iterations),
-                                             "terminations": env.compiled.terminations, "spec": env.spec})()
+            def reward(self, state, commands):
+                calls[0] += 1
+                total, terms = compiled.reward(state, commands)
+                if calls[0] > 2 * 24:  # the first two rollouts of 24 steps stay finite
+                    terms = {**terms, "upright": terms["upright"] * NAN}
+                return total * NAN if calls[0] > 2 * 24 else total, terms
+
+        env.task.compiled = GoingNan()
         return env
 
     monkeypatch.setattr(train_module, "make_env", make_env_going_nan)
@@ -180,7 +182,7 @@ def test_nan_from_iteration_2_stops_with_the_weights_from_before(tmp_path, monke
         train({"backend": "torch_mujoco", "spec": str(spec), "num_envs": 4, "iterations": 20, "seed": 1,
                "run_dir": str(run), "save_interval": 1}, SMALL, quiet=True)
     message = str(err.value)
-    assert "\n" not in message and "term/upright" in message and "iteration 2" in message
+    assert "\n" not in message and "reward/upright" in message and "iteration 2" in message
     latest, kept = checkpoint.load(str(run)), checkpoint.load(str(run / "checkpoints" / "model_2.pt"))
     assert latest["iteration"] == 2
     for key in ("model", "obs_normalizer", "factor_normalizer"):
@@ -197,10 +199,10 @@ def test_a_spec_nan_in_every_env_stops_with_one_line_and_a_loadable_checkpoint(t
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 2, res.stderr
     lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("rma: error:") and "term/bad" in lines[0], res.stderr
+    assert len(lines) == 1 and lines[0].startswith("rma: error:") and "reward/bad" in lines[0], res.stderr
     ckpt = checkpoint.load(str(run))  # loadable, finite
     assert ckpt["iteration"] == 0 and not checkpoint.nonfinite_weights(ckpt)
-    assert [int(r["nonfinite/term/bad"]) for r in rows(run)] == [4 * 24] * 3
+    assert [int(r["nonfinite/reward/bad"]) for r in rows(run)] == [4 * 24] * 3
 
 
 def test_a_checkpoint_with_nonfinite_weights_is_never_written_nor_loaded(tmp_path):
