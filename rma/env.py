@@ -124,6 +124,8 @@ class RMAEnv:
         self._head = self.history_len - 1  # index of the newest observation in the ring's first half
         self.nonfinite_terms = torch.zeros(len(self.term_names), device=self.device)
         self.nonfinite_obs = torch.zeros(self.obs_dim, device=self.device)
+        self.invalid_steps = torch.zeros((), device=self.device)  # env-steps masked (any non-finite cause)
+        self.recorded_steps = 0  # env-steps recorded since the last read_nonfinite (a host count)
         self.last_terms: dict[str, torch.Tensor] = {}
         self.num_levels = self.task.num_levels
         self.obs: torch.Tensor | None = None  # the current observation (after the last step's resets)
@@ -165,20 +167,30 @@ class RMAEnv:
                                    out.ep_reward.reshape(-1), out.ep_length.reshape(-1), out.ep_terms.reshape(-1, t))
         self.nonfinite_terms += out.bad_terms.reshape(-1, len(self.term_names)).sum(0)
         self.nonfinite_obs += out.bad_obs_columns.reshape(-1, self.obs_dim).sum(0)
+        self.invalid_steps += out.invalid.sum()
+        self.recorded_steps += out.invalid.numel()
 
-    def read_nonfinite(self) -> dict[str, int]:
-        """Non-finite counts since the last read, by reward term and observation entry (one host read)."""
-        values = torch.cat([self.nonfinite_terms, self.nonfinite_obs]).tolist()
+    def read_nonfinite(self) -> dict:
+        """Non-finite counts since the last read (one host read), then zeroed.
+
+        ``nonfinite_total``: env-steps masked as invalid; ``samples``: env-steps recorded;
+        ``by_name``: ``reward/<term>`` (envs) and ``obs/<block>`` (entries) with a count > 0, largest first.
+        """
+        values = torch.cat([self.nonfinite_terms, self.nonfinite_obs, self.invalid_steps[None]]).tolist()
+        samples = self.recorded_steps
         self.nonfinite_terms.zero_()
         self.nonfinite_obs.zero_()
-        out = {f"reward/{n}": int(v) for n, v in zip(self.term_names, values, strict=False) if v}
+        self.invalid_steps.zero_()
+        self.recorded_steps = 0
+        by_name = {f"reward/{n}": int(v) for n, v in zip(self.term_names, values, strict=False) if v}
         col = len(self.term_names)
         for name, size, _, _ in self.obs_layout:
             count = int(sum(values[col:col + size]))
             col += size
             if count:
-                out[f"obs/{name}"] = count
-        return out
+                by_name[f"obs/{name}"] = count
+        return {"nonfinite_total": int(values[-1]), "samples": samples,
+                "by_name": dict(sorted(by_name.items(), key=lambda kv: -kv[1]))}
 
     def factors(self) -> torch.Tensor:
         """Privileged env factors e_t (N, 19) of the current envs."""
