@@ -118,7 +118,8 @@ class RMAEnv:
         else:
             self.driver = StepwiseDriver(backend, self.task, self.device, seed)
         self.factor_dim = int(backend.env_factors.shape[-1])
-        self.stats = EpisodeStats(self.num_envs, self.term_names, self.device)
+        self.stats = EpisodeStats(self.num_envs, self.term_names, self.device,
+                                  episode_steps=int(self.task.max_episode_length))
         self.history_len = int(history_len)
         self._ring = torch.zeros(self.num_envs, 2 * self.history_len, self.obs_dim, device=self.device)
         self._head = self.history_len - 1  # index of the newest observation in the ring's first half

@@ -3,8 +3,10 @@
 The policy acts deterministically (mean actions).  Every env starts at
 ``spawn_level`` (0: the pit floor) with the curriculum off, runs ``seconds`` of
 simulated time, and is re-spawned when an episode ends.  Metric definitions:
-:mod:`rma.metrics` (``fall_rate`` counts the episodes still running at the end,
-so it is a fall probability).
+:mod:`rma.metrics`.  The whole rollout is one window: ``episodes`` (ended) =
+``falls`` + ``time_outs``, ``running`` episodes were still going at the end,
+and ``fall_rate = falls / (episodes + running)`` (a fall probability: an
+unfinished episode did not fall).  The table prints these relations.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import math
 
 import torch
 
+from rewardspec.progress import Bar
 from rma import checkpoint
 from rma.build import load_spec, make_env
 from rma.config import from_dict, set_torch_threads
@@ -85,8 +88,10 @@ def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024,
     env.reset()
     env.stats.reset()
     steps = max(1, int(math.ceil(seconds / env.dt)))
-    for _ in range(steps):
-        env.step(policy(env))
+    with Bar(steps, f"eval {backend}", unit="step") as bar:
+        for _ in range(steps):
+            env.step(policy(env))
+            bar.update()
     running = int((env.episode_length > 0).sum())  # unfinished episodes (not the ones re-spawned just now)
     result = env.stats.read(env.dt, bool(env.speed_command), running=running)
     result.update(num_envs=env.num_envs, seconds=steps * env.dt, backend=backend, spec=spec_path,
@@ -97,16 +102,25 @@ def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024,
 
 
 def format_table(result: dict) -> str:
-    """A two-column text table of the headline metrics and the per-term episode rewards."""
-    rows = [(k, result[k]) for k in ("kind", "backend", "spec", "num_envs", "seconds", "episodes", "falls",
-                                      "fall_rate", "forward_speed", "tracking_error", "max_terrain_level",
-                                      "mean_terrain_level", "total_climb_height", "episode_reward")]
-    rows += [(f"reward/{k}", v) for k, v in result["reward_terms"].items()]
+    """A text table of the headline metrics (with how episodes, falls and fall rate relate) and per-term rewards."""
+    explain = {
+        "episodes": "ended in the window: falls + time_outs",
+        "running": "still running at the end (did not fall)",
+        "fall_rate": "falls / (episodes + running)",
+        "survival": "envs that never fell",
+        "episode_length_frac": "mean ended-episode length / episode_s",
+    }
+    keys = ("kind", "backend", "spec", "num_envs", "seconds", "episodes", "falls", "time_outs", "running",
+            "fall_rate", "survival", "episode_length_frac", "forward_speed", "tracking_error", "max_terrain_level",
+            "mean_terrain_level", "total_climb_height", "episode_reward")
+    rows = [(k, result.get(k), explain.get(k, "")) for k in keys]
+    rows += [(f"reward/{k}", v, "") for k, v in result["reward_terms"].items()]
 
     def fmt(v):
         if v is None:
             return "-"
         return f"{v + 0.0:.4f}" if isinstance(v, float) else str(v)  # + 0.0 turns -0.0 into 0.0
 
-    width = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k:<{width}}  {fmt(v)}" for k, v in rows)
+    width = max(len(k) for k, _, _ in rows)
+    value_width = max(len(fmt(v)) for _, v, _ in rows)
+    return "\n".join(f"{k:<{width}}  {fmt(v):<{value_width}}  {note}".rstrip() for k, v, note in rows)

@@ -1,4 +1,4 @@
-"""Run directory: resolved config, TensorBoard scalars, a CSV row per iteration, a one-line progress bar.
+"""Run directory: resolved config, TensorBoard scalars, a CSV row per iteration, the training progress bar.
 
 Layout of ``<run-dir>``::
 
@@ -6,6 +6,15 @@ Layout of ``<run-dir>``::
     metrics.csv                one row per iteration (columns fixed by the first row)
     tb/                        TensorBoard event files (same scalars as the CSV)
     checkpoints/latest.pt      newest checkpoint (resume point); model_<iteration>.pt kept every save_interval
+
+Scalar names (CSV column = TensorBoard tag): ``Episode_Reward/<term>`` for the
+mean episode sum of each reward term (Isaac Lab's naming); every other metric
+``<name>`` in the CSV is ``train/<name>`` in TensorBoard.
+
+Progress: on a terminal a tqdm bar (:mod:`rewardspec.progress`) counting
+iterations, or wall-clock seconds when the config has ``max_minutes`` (the
+clock then ends the run, not the iteration cap); elsewhere (logs, CI) a
+plain status line at most every ``_LOG_EVERY_S`` seconds and at the end.
 """
 
 from __future__ import annotations
@@ -14,17 +23,23 @@ import csv
 import json
 import os
 import sys
+import time
 
 import yaml
 
+from rewardspec.progress import Bar
+
+TERM_PREFIX = "Episode_Reward/"  # CSV column / TensorBoard tag of each reward term's mean episode sum
+_LOG_EVERY_S = 30.0  # status lines in logs: at most one per this many seconds
+
 
 def flat_row(iteration: int, metrics: dict) -> dict:
-    """Flatten nested metric dicts (``reward_terms``) into ``term/<name>`` columns; None becomes ''."""
+    """Flatten nested metric dicts (``reward_terms``) into ``Episode_Reward/<name>`` columns; None becomes ''."""
     row = {"iteration": iteration}
     for key, value in metrics.items():
         if isinstance(value, dict):
             for sub, v in value.items():
-                row[f"term/{sub}"] = "" if v is None else v
+                row[f"{TERM_PREFIX}{sub}"] = "" if v is None else v
         else:
             row[key] = "" if value is None else value
     return row
@@ -36,6 +51,9 @@ class RunLogger:
     def __init__(self, run_dir: str, enabled: bool = True, total: int = 0, start: int = 0, quiet: bool = False):
         self.run_dir, self.enabled, self.quiet = run_dir, enabled, quiet
         self.total, self.start = total, start
+        self.max_minutes = 0.0  # read from the config by write_config: the bar then counts wall time
+        self._bar: Bar | None = None
+        self._last_line = 0.0
         self._writer = None
         self._columns: list[str] | None = None
         if not enabled:
@@ -52,7 +70,8 @@ class RunLogger:
         return os.path.join(self.run_dir, "metrics.csv")
 
     def write_config(self, config: dict) -> None:
-        """``config.yaml`` and ``config.json`` (atomically)."""
+        """``config.yaml`` and ``config.json`` (atomically); its ``max_minutes`` sets the bar's mode."""
+        self.max_minutes = float(config.get("max_minutes") or 0.0)
         if not self.enabled:
             return
         for name, text in (("config.yaml", yaml.safe_dump(config, sort_keys=False)),
@@ -93,20 +112,44 @@ class RunLogger:
         return self._writer or None
 
     def _progress(self, iteration: int, m: dict) -> None:
+        """Advance the training bar (a terminal) or print a status line at most every ``_LOG_EVERY_S`` (logs)."""
         done = iteration + 1
-        width = 24
-        filled = int(width * done / max(self.total, 1))
-        bar = "#" * filled + "." * (width - filled)
-        parts = [f"[{bar}] {done}/{self.total}", f"{m.get('steps_per_s', 0):,.0f} steps/s"]
+        seconds = self.max_minutes > 0  # under --max-minutes the wall clock, not the iteration cap, ends the run
+        if self._bar is None:
+            total = self.max_minutes * 60 if seconds else max(self.total, 1)
+            self._bar = Bar(total, "train", unit="it", seconds=seconds, initial=0 if seconds else self.start)
+        parts = [f"{m.get('steps_per_s', 0):,.0f} steps/s"]
         for key, fmt in (("mean_reward", "rew/step {:.4f}"), ("episode_reward", "ep_rew {:.2f}"),
-                         ("fall_rate", "fall {:.1%}"), ("forward_speed", "speed {:.2f}"),
+                         ("fall_rate", "fall {:.0%}"), ("episode_length_frac", "ep_len {:.0%}"),
+                         ("survival", "survive {:.0%}"), ("forward_speed", "speed {:.2f}"),
                          ("latent_mse", "latent_mse {:.4f}")):
             if m.get(key) is not None:
                 parts.append(fmt.format(m[key]))
-        end = "\n" if not sys.stdout.isatty() or done >= self.total else "\r"
-        print("  ".join(parts), end=end, flush=True)
+        if seconds:
+            parts.insert(0, f"it {done}/{self.total}")
+        if self._bar.active:
+            self._bar.set(float(m.get("wall_s", 0.0))) if seconds else self._bar.set(done)
+            self._bar.note("  ".join(parts))
+            return
+        now = time.time()
+        if self._last_line and now - self._last_line < _LOG_EVERY_S and done < self.total:
+            return
+        self._last_line = now
+        where = f"{float(m.get('wall_s', 0.0)) / 60:.1f}/{self.max_minutes:g} min" if seconds else \
+            f"{done}/{self.total}"
+        print(f"rma: train {where}  " + "  ".join(p for p in parts if not p.startswith("it ")), flush=True)
+
+    def message(self, text: str) -> None:
+        """A line to stdout that does not tear the training bar."""
+        if self._bar is not None:
+            self._bar.write(text)
+        else:
+            print(text, flush=True)
 
     def close(self) -> None:
-        """Flush TensorBoard."""
+        """Finish the progress bar and flush TensorBoard."""
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
         if self._writer:
             self._writer.close()

@@ -2,11 +2,18 @@
 
 Definitions (the same in training logs and ``rma eval``):
 
-* ``fall_rate``: episodes that ended by a spec termination (not a time-out)
-  divided by episodes counted.  During training, episodes counted = episodes
-  ended; in eval (``running=`` the number of envs whose episode has begun,
-  i.e. not re-spawned on the very last step) the episodes still running when
-  the window closes count too (they did not fall), so it is a fall probability.
+* ``episodes`` = ``falls`` + ``time_outs``: episodes that ended in the window,
+  by a spec termination (a fall) or by reaching ``episode_s`` (a time-out).
+* ``fall_rate``: ``falls / (falls + time_outs + running)``.  ``running`` is 0
+  in training (an episode still running when an iteration's window closes is
+  counted in the window where it ends), so there it is falls / episodes ended;
+  ``None`` when no episode ended.  ``rma eval`` passes ``running=`` the
+  episodes still running when its single window (the whole rollout) closes
+  (they did not fall), so there it is a fall probability.
+* ``survival``: fraction of envs with no fall in the window.
+* ``episode_length_frac``: mean length of the episodes that ended, as a
+  fraction of ``episode_s`` (1.0: every one timed out); needs
+  ``episode_steps`` (``None`` without it or when none ended).
 * ``forward_speed``: mean body-frame velocity along ``env.forward_axis`` (body
   z in the bipedal stance) over every env step.
 * ``tracking_error``: mean ``|forward speed - speed command|`` over every env
@@ -27,9 +34,10 @@ import torch
 class EpisodeStats:
     """Masked sums on the device; :meth:`read` does the only host transfer."""
 
-    def __init__(self, num_envs: int, term_names: list[str], device):
+    def __init__(self, num_envs: int, term_names: list[str], device, episode_steps: int = 0):
         self.term_names = list(term_names)
         self.num_envs, self.device = num_envs, device
+        self.episode_steps = int(episode_steps)  # policy steps of a full episode (episode_s / dt); 0: unknown
         self.reset()
 
     def reset(self) -> None:
@@ -41,6 +49,7 @@ class EpisodeStats:
         self.steps, self.speed, self.track = z.clone(), z.clone(), z.clone()
         self.window_level = torch.zeros(self.num_envs, device=self.device)
         self.window_climb = torch.zeros(self.num_envs, device=self.device)
+        self.env_fell = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
 
     def record_step(self, speed, track_err, level, height_interval) -> None:
         """Per-step quantities of every env (speed, |speed - command|, terrain level)."""
@@ -56,6 +65,7 @@ class EpisodeStats:
         d = done.float()
         self.ended += d.sum()
         self.falls += fell.float().sum()
+        self.env_fell |= fell.bool()
         self.time_outs += timed_out.float().sum()
         self.ep_reward += (ep_reward * d).sum()
         self.ep_length += (ep_length * d).sum()
@@ -66,22 +76,26 @@ class EpisodeStats:
         packed = torch.cat([torch.stack([self.ended, self.falls, self.time_outs, self.ep_reward, self.ep_length,
                                          self.steps, self.speed, self.track,
                                          self.window_level.max(), self.window_level.mean(),
-                                         self.window_climb.mean()]), self.ep_terms]).tolist()
-        ended, falls, time_outs, ep_reward, ep_length, steps, speed, track, lmax, lmean, climb = packed[:11]
+                                         self.window_climb.mean(), self.env_fell.float().mean()]),
+                            self.ep_terms]).tolist()
+        ended, falls, time_outs, ep_reward, ep_length, steps, speed, track, lmax, lmean, climb, fell = packed[:12]
         counted = ended + running
         per_ep = max(ended, 1.0)
         return {
             "episodes": int(ended),
             "falls": int(falls),
             "time_outs": int(time_outs),
-            "fall_rate": falls / counted if counted else 0.0,
+            "running": int(running),
+            "fall_rate": falls / counted if counted else None,
+            "survival": 1.0 - fell,
             "episode_reward": ep_reward / per_ep if ended else None,
             "episode_length_s": ep_length * dt / per_ep if ended else None,
+            "episode_length_frac": ep_length / per_ep / self.episode_steps if ended and self.episode_steps else None,
             "forward_speed": speed / max(steps, 1.0),
             "tracking_error": track / max(steps, 1.0) if has_command else None,
             "max_terrain_level": lmax,
             "mean_terrain_level": lmean,
             "total_climb_height": climb,
-            "reward_terms": {n: v / per_ep for n, v in zip(self.term_names, packed[11:], strict=True)}
+            "reward_terms": {n: v / per_ep for n, v in zip(self.term_names, packed[12:], strict=True)}
             if ended else {n: None for n in self.term_names},
         }

@@ -1,36 +1,78 @@
-"""``rma play``: roll a checkpoint out on any backend, render env 0 with MuJoCo, plot its reward terms.
+"""``rma play``: roll a checkpoint out on any backend, render it with MuJoCo, plot env 0's reward terms.
 
 The backend's trajectory (``backend.qpos()``: MuJoCo-ordered ``qpos`` of every
 env) is replayed into the shared A1 model of :mod:`rewardspec.robot` (built
-with the spec's terrain and visual meshes) and drawn by ``mujoco.Renderer``
-with a camera that follows the trunk.  Headless rendering needs an offscreen
-GL: ``MUJOCO_GL=egl`` (the default this command sets when unset) or
-``osmesa``.  GIFs are written with Pillow; ``.mp4`` needs ``imageio`` with
-ffmpeg, otherwise the command says so.
+with the spec's terrain and visual meshes, plus a checker floor and a light
+sky for depth) and drawn by ``mujoco.Renderer`` with a tracking camera on the
+trunk.  Every frame carries an overlay: time, forward speed, the speed
+command and the step's reward.  With ``--num-envs N`` the first ``min(N, 4)``
+envs are shown side by side.  Headless rendering needs an offscreen GL:
+``MUJOCO_GL=egl`` (the default this command sets when unset) or ``osmesa``.
+GIFs are written with Pillow; ``.mp4`` needs ``imageio`` with ffmpeg,
+otherwise the command says so.
 """
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from rewardspec.progress import Bar
 from rma.errors import RMAError
 from rma.evaluate import prepare
 
 _FPS_MAX = 50  # GIF frame delays are multiples of 10 ms: 50 fps at most
+MAX_TILES = 4  # envs shown side by side at most
+_CAMERA = {"distance": 1.6, "azimuth": 135.0, "elevation": -12.0}  # close enough that the A1 fills the frame
 
 
-def rollout(env, policy, steps: int):
-    """Run ``steps`` policy steps; returns env 0's qpos (T+1, nq), per-term rewards (T, terms) and dones (T,)."""
-    qpos, terms, dones = [_qpos(env)[0]], [], []
-    for _ in range(steps):
-        step = env.step(policy(env))
-        qpos.append(_qpos(env)[0])
-        terms.append(torch.stack([env.last_terms[n][0] for n in env.term_names]).cpu().numpy())
-        dones.append(bool(step.dones[0]))
-    return np.stack(qpos), np.stack(terms) if terms else np.zeros((0, len(env.term_names))), np.array(dones)
+@dataclass
+class Rollout:
+    """What :func:`rollout` records: ``k`` shown envs, ``T`` policy steps (rows ``0..T`` are poses)."""
+
+    qpos: np.ndarray  # (T+1, k, nq) MuJoCo qpos of the shown envs, initial pose first
+    speed: np.ndarray  # (T+1, k) forward speed (m/s, along env.forward_axis)
+    command: np.ndarray | None  # (T+1, k) the speed command, None when the spec has none
+    reward: np.ndarray  # (T+1, k) total reward rate of the step that led to the pose (per s; row 0 NaN)
+    terms: np.ndarray  # (T, terms) env 0's scaled reward terms (per s)
+    dones: np.ndarray  # (T,) bool: env 0's episode ended at this step
+    term_names: list[str]
+    command_name: str
+    dt: float
+
+
+def rollout(env, policy, steps: int, shown: int = 1) -> Rollout:
+    """Run ``steps`` policy steps, recording the first ``shown`` envs (poses, speed, command, reward)."""
+    k = max(1, min(shown, env.num_envs))
+    cmd_index = env.command_names.index(env.speed_command) if env.speed_command else None
+
+    def snapshot():
+        speed = env.state["base_lin_vel"][:k, env.forward_index].cpu().numpy()
+        command = env.commands[:k, cmd_index].cpu().numpy() if cmd_index is not None else None
+        return _qpos(env)[:k], speed, command
+
+    q0, s0, c0 = snapshot()
+    qpos, speed, command, reward = [q0], [s0], [c0], [np.full(k, np.nan)]
+    terms, dones = [], []
+    with Bar(steps, "play: simulate", unit="step") as bar:
+        for _ in range(steps):
+            step = env.step(policy(env))
+            q, s, c = snapshot()
+            qpos.append(q)
+            speed.append(s)
+            command.append(c)
+            reward.append((step.rewards[:k] / env.dt).cpu().numpy())
+            terms.append(torch.stack([env.last_terms[n][0] for n in env.term_names]).cpu().numpy())
+            dones.append(bool(step.dones[0]))
+            bar.update()
+    return Rollout(
+        qpos=np.stack(qpos), speed=np.stack(speed), command=np.stack(command) if cmd_index is not None else None,
+        reward=np.stack(reward), terms=np.stack(terms) if terms else np.zeros((0, len(env.term_names))),
+        dones=np.array(dones, dtype=bool), term_names=list(env.term_names), command_name=env.speed_command,
+        dt=env.dt)
 
 
 def _qpos(env) -> np.ndarray:
@@ -41,37 +83,107 @@ def _qpos(env) -> np.ndarray:
     return q.detach().cpu().numpy() if isinstance(q, torch.Tensor) else np.asarray(q)
 
 
-def render(spec, qpos: np.ndarray, width: int, height: int, every: int = 1) -> list[np.ndarray]:
-    """RGB frames (H, W, 3) of the A1 at each ``every``-th row of ``qpos``, camera tracking the trunk."""
+def scene_model(spec):
+    """The A1 render model: the spec's terrain and meshes, a checker floor with grid lines, a light sky."""
+    import mujoco
+
+    from rewardspec.robot.a1 import FLOOR_GEOM, build_spec
+
+    ms = build_spec(spec.terrain, control=spec.control, visual=True)
+    ms.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                   rgb1=[0.62, 0.76, 0.92], rgb2=[0.97, 0.98, 1.0], width=256, height=1536)
+    ms.add_texture(name="checker", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                   rgb1=[0.78, 0.80, 0.83], rgb2=[0.62, 0.65, 0.69], mark=mujoco.mjtMark.mjMARK_EDGE,
+                   markrgb=[0.85, 0.87, 0.9], width=256, height=256)
+    floor_material = ms.add_material(name="checker", texrepeat=[2.0, 2.0], texuniform=True, reflectance=0.05)
+    floor_material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "checker"  # one 0.5 m square per texture tile
+    floor = ms.geom(FLOOR_GEOM)
+    floor.material, floor.rgba = "checker", [1.0, 1.0, 1.0, 1.0]
+    floor.size = [20.0, 20.0, 0.05]  # a finite plane so the checker is drawn out to the horizon
+    ms.visual.headlight.ambient = [0.45, 0.45, 0.45]
+    return ms.compile()
+
+
+def _overlay(frame: np.ndarray, lines: list[str]) -> np.ndarray:
+    """``frame`` with ``lines`` of white text on a dark box in its top-left corner."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    image = Image.fromarray(frame)
+    size = max(9, frame.shape[0] // 22)
+    try:
+        font = ImageFont.load_default(size=size)
+    except (TypeError, OSError):  # Pillow without FreeType: the fixed bitmap font
+        font = ImageFont.load_default()
+    draw = ImageDraw.Draw(image, "RGBA")
+    pad, step = max(2, size // 3), size + max(1, size // 4)
+    width = max(draw.textlength(line, font=font) for line in lines)
+    draw.rectangle([0, 0, width + 2 * pad, pad + step * len(lines)], fill=(0, 0, 0, 140))
+    for i, line in enumerate(lines):
+        draw.text((pad, pad + i * step), line, fill=(255, 255, 255, 255), font=font)
+    return np.asarray(image)
+
+
+def _grid(k: int) -> tuple[int, int]:
+    """(rows, columns) of the tiles for ``k`` shown envs: 1x1, 1x2, 1x3, 2x2."""
+    return (2, 2) if k == 4 else (1, k)
+
+
+def render(spec, run: Rollout, width: int, height: int, every: int = 1) -> list[np.ndarray]:
+    """RGB frames (height, width, 3) of every ``every``-th pose: one tile per shown env, tracking camera, overlay."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     import mujoco
 
-    from rewardspec.robot import build_model
+    from rewardspec.robot import TRUNK_BODY
 
-    model = build_model(spec.control, spec.terrain, visual=True)
-    if qpos.shape[1] != model.nq:
-        raise RMAError(f"backend qpos has {qpos.shape[1]} values, the render model expects {model.nq}")
+    model = scene_model(spec)
+    if run.qpos.shape[-1] != model.nq:
+        raise RMAError(f"backend qpos has {run.qpos.shape[-1]} values, the render model expects {model.nq}")
+    k = run.qpos.shape[1]
+    rows, cols = _grid(k)
+    tile_w, tile_h = width // cols, height // rows
     data = mujoco.MjData(model)
     try:
-        renderer = mujoco.Renderer(model, height=height, width=width)
+        renderer = mujoco.Renderer(model, height=tile_h, width=tile_w)
     except Exception as exc:  # noqa: BLE001 - any GL failure becomes one line
         gl = os.environ.get("MUJOCO_GL", "")
         raise RMAError(f"cannot open an offscreen OpenGL context (MUJOCO_GL={gl}): "
                        f"{str(exc).splitlines()[0][:120]}; try MUJOCO_GL=egl or osmesa") from None
     camera = mujoco.MjvCamera()
-    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-    camera.distance, camera.azimuth, camera.elevation = 2.2, 120.0, -20.0
+    camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING  # lookat follows the trunk's subtree centre of mass
+    camera.trackbodyid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TRUNK_BODY)
+    camera.distance, camera.azimuth, camera.elevation = _CAMERA["distance"], _CAMERA["azimuth"], _CAMERA["elevation"]
+    indices = range(0, run.qpos.shape[0], every)
     frames = []
     try:
-        for q in qpos[::every]:
-            data.qpos[:] = q
-            mujoco.mj_kinematics(model, data)
-            camera.lookat[:] = data.qpos[:3]
-            renderer.update_scene(data, camera)
-            frames.append(renderer.render().copy())
+        with Bar(len(indices), "play: render", unit="frame") as bar:
+            for t in indices:
+                tiles = []
+                for e in range(k):
+                    data.qpos[:] = run.qpos[t, e]
+                    mujoco.mj_kinematics(model, data)
+                    mujoco.mj_comPos(model, data)  # subtree_com, which the tracking camera looks at
+                    renderer.update_scene(data, camera)
+                    tiles.append(_overlay(renderer.render(), _overlay_lines(run, t, e, k)))
+                frame = np.zeros((height, width, 3), dtype=np.uint8)
+                for e, tile in enumerate(tiles):
+                    r, c = divmod(e, cols)
+                    frame[r * tile_h:(r + 1) * tile_h, c * tile_w:(c + 1) * tile_w] = tile
+                frames.append(frame)
+                bar.update()
     finally:
         renderer.close()
     return frames
+
+
+def _overlay_lines(run: Rollout, t: int, env: int, shown: int) -> list[str]:
+    """The overlay text of pose ``t`` of shown env ``env``: time, forward speed, command, reward."""
+    first = f"t {t * run.dt:5.2f} s" + (f"   env {env}" if shown > 1 else "")
+    lines = [first, f"speed {run.speed[t, env]:+.2f} m/s"]
+    if run.command is not None:
+        lines.append(f"cmd {run.command_name} {run.command[t, env]:+.2f}")
+    reward = run.reward[t, env]
+    lines.append("reward -" if np.isnan(reward) else f"reward {reward:+.2f}/s")
+    return lines
 
 
 def write_video(path: str, frames: list[np.ndarray], fps: float) -> None:
@@ -93,45 +205,67 @@ def write_video(path: str, frames: list[np.ndarray], fps: float) -> None:
                        "encoder); use a .gif") from None
 
 
-def plot_terms(path: str, terms: np.ndarray, names: list[str], dt: float, dones: np.ndarray) -> None:
-    """PNG of each reward term (scaled, per second) of env 0 over the rollout; episode ends dashed."""
+def plot_terms(path: str, run: Rollout, title: str = "") -> None:
+    """PNG of env 0's reward terms (scaled, per second) over the rollout, titled; episode ends dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t = np.arange(terms.shape[0]) * dt
+    t = np.arange(run.terms.shape[0]) * run.dt
     fig, ax = plt.subplots(figsize=(9, 4.5))
-    for i, name in enumerate(names):
-        ax.plot(t, terms[:, i], label=name, lw=1.2)
-    for end in t[dones]:
-        ax.axvline(end, color="k", ls="--", lw=0.8)
+    for i, name in enumerate(run.term_names):
+        ax.plot(t, run.terms[:, i], label=name, lw=1.2)
+    for j, end in enumerate(t[run.dones]):
+        ax.axvline(end, color="k", ls="--", lw=0.8, label="episode end (env re-spawned)" if j == 0 else None)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("scaled reward term (per s)")
+    if title:
+        ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
     fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def play(ckpt_path: str, backend: str, spec_path: str, out: str, plot: str | None = None, seconds: float = 5.0,
-         num_envs: int = 1, device: str = "cpu", seed: int = 0, commands: dict | None = None,
-         spawn_level: int = 0, width: int = 480, height: int = 360) -> dict:
-    """Render ``seconds`` of the policy to ``out`` (.gif/.mp4) and optionally plot the reward terms."""
-    if os.path.splitext(out)[1].lower() not in (".gif", ".mp4"):
-        raise RMAError(f"--out {out}: must end in .gif or .mp4")
+def plot_title(spec_path: str, ckpt_path: str, backend: str) -> str:
+    """``spec <file> | checkpoint <file> | backend <name>``: the title of every plot of a rollout."""
+    return f"spec {os.path.basename(spec_path)} | checkpoint {os.path.basename(ckpt_path)} | backend {backend}"
+
+
+def record(ckpt_path: str, backend: str, spec_path: str, seconds: float = 5.0, num_envs: int = 1,
+           device: str = "cpu", seed: int = 0, commands: dict | None = None, spawn_level: int = 0):
+    """Build the env, reset it and roll the checkpoint out for ``seconds``; returns ``(env, Rollout)``."""
     if seconds <= 0:
         raise RMAError(f"--seconds {seconds}: must be > 0")
     os.environ.setdefault("MUJOCO_GL", "egl")  # before any mujoco import by the backend
     env, policy, _ = prepare(ckpt_path, backend, spec_path, num_envs, device, seed, commands, spawn_level)
     env.reset()
     steps = max(1, int(round(seconds / env.dt)))
-    qpos, terms, dones = rollout(env, policy, steps)
-    every = max(1, int(round(1.0 / (env.dt * _FPS_MAX))))
-    frames = render(env.spec, qpos, width, height, every)
+    return env, rollout(env, policy, steps, shown=min(num_envs, MAX_TILES))
+
+
+def frame_every(dt: float) -> int:
+    """Render every n-th pose so the video stays at or below ``_FPS_MAX``."""
+    return max(1, int(round(1.0 / (dt * _FPS_MAX))))
+
+
+def play(ckpt_path: str, backend: str, spec_path: str, out: str, plot: str | None = None, seconds: float = 5.0,
+         num_envs: int = 1, device: str = "cpu", seed: int = 0, commands: dict | None = None,
+         spawn_level: int = 0, width: int = 480, height: int = 360) -> dict:
+    """Render ``seconds`` of the policy to ``out`` (.gif/.mp4) and optionally plot env 0's reward terms."""
+    if os.path.splitext(out)[1].lower() not in (".gif", ".mp4"):
+        raise RMAError(f"--out {out}: must end in .gif or .mp4")
+    if width < 16 or height < 16:
+        raise RMAError(f"--width/--height {width}x{height}: must be at least 16x16")
+    env, run = record(ckpt_path, backend, spec_path, seconds, num_envs, device, seed, commands, spawn_level)
+    every = frame_every(env.dt)
+    frames = render(env.spec, run, width, height, every)
     write_video(out, frames, fps=1.0 / (env.dt * every))
     if plot:
-        plot_terms(plot, terms, env.term_names, env.dt, dones)
+        plot_terms(plot, run, plot_title(spec_path, ckpt_path, backend))
+    steps = run.terms.shape[0]
     print(f"rma: wrote {out} ({len(frames)} frames, {steps * env.dt:.1f} s)" + (f" and {plot}" if plot else ""))
-    return {"frames": len(frames), "steps": steps, "falls": int(dones.sum())}
+    return {"frames": len(frames), "steps": steps, "falls": int(run.dones.sum())}

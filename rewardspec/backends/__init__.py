@@ -40,6 +40,9 @@ def make(name: str, spec, num_envs: int, seed: int = 0, device=None) -> Backend:
         raise BackendError(f"unknown backend {name!r}; choose one of {', '.join(BACKENDS)}")
     if int(num_envs) < 1:
         raise BackendError(f"num_envs must be >= 1, got {num_envs}")
+    from rewardspec import quiet_imports
+
+    quiet_imports.import_mjx() if name == "mjx" else quiet_imports.import_pybullet() if name == "pybullet" else None
     module = importlib.import_module(BACKENDS[name])
     return module.make(spec, int(num_envs), seed=seed, device=device)
 
