@@ -32,6 +32,7 @@ import time
 import numpy as np
 
 from rewardspec import state as schema
+from rewardspec.progress import Bar
 
 DEFAULT_BACKENDS = ("mjx", "torch_mujoco", "pybullet")
 REFERENCE_ORDER = ("torch_mujoco", "mjx", "pybullet")
@@ -198,8 +199,11 @@ def rollout_spot(terrain) -> np.ndarray:
     return np.array([0.5 * terrain.pit_size + 1.5 * terrain.step_width, 0.0])
 
 
-def check_rollout(make, spec, names, reference: str, n: int, seconds: float) -> dict:
-    """Check 3: the same init state and PD targets for ``seconds`` in every backend; per-field max error."""
+def check_rollout(make, spec, names, reference: str, n: int, seconds: float, bar: Bar | None = None) -> dict:
+    """Check 3: the same init state and PD targets for ``seconds`` in every backend; per-field max error.
+
+    ``bar`` (optional) advances by one per backend rolled out.
+    """
     from rewardspec.robot import a1
     from rewardspec.robot.spawn import spawn_pose
 
@@ -218,6 +222,8 @@ def check_rollout(make, spec, names, reference: str, n: int, seconds: float) -> 
     actions = rollout_actions(n, steps, spec.control.dt)
     traces, extra = {}, {}
     for name in names:
+        if bar is not None:
+            bar.describe(f"consistency: rollout {name}")
         b = make(name, spec, n, seed=0)
         b.reset()
         set_state(b, init)
@@ -233,6 +239,8 @@ def check_rollout(make, spec, names, reference: str, n: int, seconds: float) -> 
             extra[name]["engine_contact_agreement"] = float(np.mean(agree))
         if hasattr(b, "close"):
             b.close()
+        if bar is not None:
+            bar.update()
     table = {}
     for name in names:
         if name == reference:
@@ -289,15 +297,28 @@ def run(spec, names, num_envs: int = 8, seed: int = 0, rollout_s: float = 1.0, r
     rng = np.random.default_rng(seed)
     report = {"spec": spec.name, "source": spec.source, "backends": list(names), "reference": reference}
     t0 = time.time()
-    backends = {name: make(name, spec, num_envs, seed=seed) for name in names}
-    states = random_states(rng, spec, num_envs)
-    report["state"], numpy_states = check_state(backends, reference, states)
-    report["rewards"] = check_rewards(spec, numpy_states, reference, rng)
-    report["robustness"] = {name: check_robustness(b, robust_steps, rng) for name, b in backends.items()}
-    for b in backends.values():
-        if hasattr(b, "close"):
-            b.close()
-    report["rollout"] = check_rollout(make, spec, names, reference, min(num_envs, 4), rollout_s)
+    with Bar(3 * len(names) + 2, "consistency", unit="stage") as bar:  # build, robustness, rollout per backend
+        backends = {}
+        for name in names:
+            bar.describe(f"consistency: build {name}")
+            backends[name] = make(name, spec, num_envs, seed=seed)
+            bar.update()
+        states = random_states(rng, spec, num_envs)
+        bar.describe("consistency: state")
+        report["state"], numpy_states = check_state(backends, reference, states)
+        bar.update()
+        bar.describe("consistency: rewards")
+        report["rewards"] = check_rewards(spec, numpy_states, reference, rng)
+        bar.update()
+        report["robustness"] = {}
+        for name, b in backends.items():
+            bar.describe(f"consistency: robustness {name}")
+            report["robustness"][name] = check_robustness(b, robust_steps, rng)
+            bar.update()
+        for b in backends.values():
+            if hasattr(b, "close"):
+                b.close()
+        report["rollout"] = check_rollout(make, spec, names, reference, min(num_envs, 4), rollout_s, bar)
     ok = all(r["ok"] for check in ("state", "rewards") for rows in report[check].values() for r in rows.values())
     ok &= all(r["ok"] for rows in report["rollout"]["table"].values() for r in rows.values())
     ok &= all(r["ok"] for r in report["robustness"].values())

@@ -1,4 +1,4 @@
-"""``rma train | eval | play | curve`` (console script ``rma``; also ``python -m rma`` and ``torchrun -m rma``).
+"""``rma train | eval | play | curve | report`` (console script ``rma``; also ``python -m rma``, ``torchrun -m rma``).
 
 Every user error (bad flag, spec, checkpoint, run directory) is one line on
 stderr, ``rma: error: ...``, with exit status 2.
@@ -34,7 +34,7 @@ def _key_values(items: list[str], flag: str) -> dict[str, float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``rma`` argument parser (train, eval, play, curve)."""
+    """The ``rma`` argument parser (train, eval, play, curve, report)."""
     p = _Parser(prog="rma", description="RMA trainer for rewardspec specs on any backend.")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
 
@@ -53,32 +53,53 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--save-interval", type=int, help="iterations between kept checkpoints")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="config override, e.g. ppo.learning_rate=3e-4 (repeatable)")
-    t.add_argument("--quiet", action="store_true", help="no progress line")
+    t.add_argument("--quiet", action="store_true", help="no progress bar (terminal) or status lines (logs)")
 
     for name, helptext in (("eval", "measure a checkpoint"), ("play", "render a checkpoint to mp4/gif")):
-        e = sub.add_parser(name, help=helptext)
+        e = sub.add_parser(name, help=helptext, description=helptext + ".")
         e.add_argument("--checkpoint", required=True, help="checkpoint file or run directory (its latest.pt)")
-        e.add_argument("--backend", required=True, choices=("mjx", "torch_mujoco", "pybullet"))
-        e.add_argument("--spec", required=True)
-        e.add_argument("--num-envs", type=int, default=1024 if name == "eval" else 1)
-        e.add_argument("--seconds", type=float, default=20.0 if name == "eval" else 5.0)
-        e.add_argument("--device", default="")
-        e.add_argument("--seed", type=int, default=0)
+        e.add_argument("--backend", required=True, choices=("mjx", "torch_mujoco", "pybullet"),
+                       help="simulator to roll the policy out on (any backend: sim2sim)")
+        e.add_argument("--spec", required=True, help="rewardspec YAML spec (same commands as the checkpoint's)")
+        default_envs = 1024 if name == "eval" else 1
+        e.add_argument("--num-envs", type=int, default=default_envs,
+                       help=f"parallel envs (default {default_envs})" + ("" if name == "eval" else
+                            "; the first min(N, 4) are shown side by side"))
+        default_s = 20.0 if name == "eval" else 5.0
+        e.add_argument("--seconds", type=float, default=default_s, help=f"simulated seconds (default {default_s:g})")
+        e.add_argument("--device", default="", help="torch device (default: cuda for mjx if available, else cpu)")
+        e.add_argument("--seed", type=int, default=0, help="seed of the envs and commands (default 0)")
         e.add_argument("--command", action="append", default=[], metavar="NAME=VALUE",
                        help="hold a command at a value, e.g. --command vel=1.0 (repeatable)")
-        e.add_argument("--spawn-level", type=int, default=0, help="pit_stairs ring every env starts on")
+        e.add_argument("--spawn-level", type=int, default=0,
+                       help="pit_stairs ring every env starts on (default 0, the pit floor)")
         if name == "eval":
             e.add_argument("--json", help="write the metrics here")
         else:
-            e.add_argument("--out", required=True, help="FILE.gif or FILE.mp4")
-            e.add_argument("--plot", help="PNG of the per-term rewards over the rollout")
-            e.add_argument("--width", type=int, default=480)
-            e.add_argument("--height", type=int, default=360)
+            e.add_argument("--out", required=True, help="FILE.gif or FILE.mp4 (mp4 needs imageio with ffmpeg)")
+            e.add_argument("--plot", help="also write a PNG of env 0's reward terms over the rollout")
+            e.add_argument("--width", type=int, default=480, help="video width in pixels (default 480)")
+            e.add_argument("--height", type=int, default=360, help="video height in pixels (default 360)")
 
     c = sub.add_parser("curve", help="learning-curve PNG from run directories")
     c.add_argument("--run-dir", nargs="+", required=True, help="one or more run directories")
     c.add_argument("--out", required=True, help="FILE.png")
     c.add_argument("--label", nargs="*", help="one label per run directory")
+
+    r = sub.add_parser("report", help="one self-contained HTML page of a run",
+                       description="One self-contained HTML page of a run: learning curves, a rollout's reward "
+                                   "terms and GIF, the eval table against the spec's targets, the spec, config "
+                                   "and commit.")
+    r.add_argument("run_dir", metavar="RUN_DIR", help="run directory (config.json, metrics.csv, checkpoints/)")
+    r.add_argument("--checkpoint", help="checkpoint to roll out and evaluate (default RUN_DIR/checkpoints/latest.pt)")
+    r.add_argument("--out", required=True, help="FILE.html")
+    r.add_argument("--backend", help="backend of the rollout and eval (default: the run's)")
+    r.add_argument("--spec", help="spec file (default: the run's)")
+    r.add_argument("--eval-envs", type=int, default=32, help="envs of the eval (default 32)")
+    r.add_argument("--eval-seconds", type=float, default=10.0, help="simulated seconds of the eval (default 10)")
+    r.add_argument("--play-seconds", type=float, default=4.0, help="seconds of the rollout GIF (default 4)")
+    r.add_argument("--eval-json", help="use this rma eval JSON instead of running an eval")
+    r.add_argument("--device", default="", help="torch device (default: cuda for mjx if available, else cpu)")
     return p
 
 
@@ -99,6 +120,14 @@ def _run(argv: list[str] | None) -> int:
         plot_curves(args.run_dir, args.out, args.label)
         print(f"rma: wrote {args.out}")
         return 0
+    if args.cmd == "report":
+        from rma.report import write_report
+
+        write_report(args.run_dir, args.out, checkpoint=args.checkpoint, backend=args.backend, spec=args.spec,
+                     eval_envs=args.eval_envs, eval_seconds=args.eval_seconds, play_seconds=args.play_seconds,
+                     eval_json=args.eval_json, device=args.device)
+        print(f"rma: wrote {args.out}")
+        return 0
     from rma.config import default_device
 
     device = args.device or default_device(args.backend)
@@ -110,8 +139,12 @@ def _run(argv: list[str] | None) -> int:
                           args.seed, commands, args.spawn_level)
         print(format_table(result))
         if args.json:
-            with open(args.json, "w") as fh:
-                json.dump(result, fh, indent=2)
+            try:
+                with open(args.json, "w") as fh:
+                    json.dump(result, fh, indent=2)
+            except OSError as exc:
+                raise RMAError(f"--json {args.json}: {exc.strerror}") from None
+            print(f"rma: wrote {args.json}")
         return 0
     from rma.play import play
 
