@@ -85,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--run-dir", nargs="+", required=True, help="one or more run directories")
     c.add_argument("--out", required=True, help="FILE.png")
     c.add_argument("--label", nargs="*", help="one label per run directory")
+    c.add_argument("--x", choices=("steps", "minutes"), default="steps", help="x axis: env steps or wall minutes")
 
     r = sub.add_parser("report", help="one self-contained HTML page of a run",
                        description="One self-contained HTML page of a run: learning curves, a rollout's reward "
@@ -117,7 +118,7 @@ def _run(argv: list[str] | None) -> int:
 
         if args.label and len(args.label) != len(args.run_dir):
             raise RMAError(f"--label: {len(args.label)} labels for {len(args.run_dir)} run directories")
-        plot_curves(args.run_dir, args.out, args.label)
+        plot_curves(args.run_dir, args.out, args.label, args.x)
         print(f"rma: wrote {args.out}")
         return 0
     if args.cmd == "report":

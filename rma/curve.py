@@ -1,20 +1,38 @@
-"""``rma curve``: a learning-curve PNG (fall rate and forward speed vs env steps and wall time) from runs.
+"""``rma curve``: learning-curve PNG of every training metric (see :mod:`rma.metrics`) from run directories.
 
 Reads ``<run-dir>/metrics.csv`` of each run (a resumed run appends to the same
 file; ``wall_s`` restarts in every resumed segment, so wall time is summed
-over segments here).
+over segments here) and ``<run-dir>/config.json`` for the title (spec,
+backend, checkpoint).  Panels: fall rate, survival, episode length (fraction
+of ``episode_s``), mean reward per step, forward speed, and each reward term's
+mean episode sum (``Episode_Reward/<term>``), against env steps or wall time.
+Iterations in which no episode ended have no fall rate; those points are
+skipped, not drawn as zero.
 """
 
 from __future__ import annotations
 
 import csv
+import json
+import math
 import os
 
 from rma.errors import RMAError
+from rma.logger import TERM_PREFIX
+
+METRICS = ("fall_rate", "survival", "episode_length_frac", "mean_reward", "forward_speed")
+LABELS = {"fall_rate": "fall rate (falls / ended)", "survival": "survival (envs not fallen)",
+          "episode_length_frac": "episode length / episode_s", "mean_reward": "mean reward per step",
+          "forward_speed": "forward speed (m/s)"}
+_LEGACY_TERM_PREFIX = "term/"  # metrics.csv columns of runs logged before Episode_Reward/
 
 
-def load_curve(run_dir: str) -> dict[str, list[float]]:
-    """``steps``, cumulative ``wall_s``, ``fall_rate``, ``forward_speed``, ``mean_reward`` columns of a run."""
+def _number(text) -> float:
+    return float(text) if text not in (None, "") else float("nan")
+
+
+def load_curve(run_dir: str) -> dict:
+    """``steps``, cumulative ``wall_s``, every name of :data:`METRICS`, and ``terms`` ({term: values}) of a run."""
     path = os.path.join(run_dir, "metrics.csv")
     if not os.path.isfile(path):
         raise RMAError(f"--run-dir {run_dir}: no metrics.csv")
@@ -22,42 +40,78 @@ def load_curve(run_dir: str) -> dict[str, list[float]]:
         rows = list(csv.DictReader(fh))
     if not rows:
         raise RMAError(f"{path}: no iterations logged yet")
-    out: dict[str, list[float]] = {k: [] for k in ("steps", "wall_s", "fall_rate", "forward_speed", "mean_reward")}
+    columns = list(rows[0])
+    term_columns = {c[len(p):]: c for p in (TERM_PREFIX, _LEGACY_TERM_PREFIX) for c in columns if c.startswith(p)}
+    out: dict = {k: [] for k in ("steps", "wall_s", *METRICS)}
+    out["terms"] = {name: [] for name in term_columns}
     offset, last = 0.0, 0.0
-    for row in rows:
-        wall = float(row["wall_s"])
-        if wall < last:  # a resumed segment restarted its clock
-            offset += last
-        last = wall
-        out["steps"].append(float(row["steps"]))
-        out["wall_s"].append(offset + wall)
-        for key in ("fall_rate", "forward_speed", "mean_reward"):
-            out[key].append(float(row[key]) if row.get(key) not in (None, "") else float("nan"))
+    try:
+        for row in rows:
+            wall = float(row["wall_s"])
+            if wall < last:  # a resumed segment restarted its clock
+                offset += last
+            last = wall
+            out["steps"].append(float(row["steps"]))
+            out["wall_s"].append(offset + wall)
+            for key in METRICS:
+                out[key].append(_number(row.get(key)))
+            for name, column in term_columns.items():
+                out["terms"][name].append(_number(row.get(column)))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise RMAError(f"{path}: row {len(out['steps']) + 2}: not a metrics row ({exc})") from None
     return out
 
 
-def plot_curves(run_dirs: list[str], out: str, labels: list[str] | None = None) -> None:
-    """Two rows (fall rate, forward speed) x two columns (env steps, wall minutes), one line per run."""
+def run_title(run_dir: str) -> str:
+    """``spec <file> | checkpoint <path> | backend <name>`` of a run (from its config.json)."""
+    try:
+        with open(os.path.join(run_dir, "config.json")) as fh:
+            config = json.load(fh)
+    except (OSError, ValueError):
+        config = {}
+    spec = os.path.basename(str(config.get("spec", "?")))
+    ckpt = os.path.join(os.path.normpath(run_dir), "checkpoints", "latest.pt")
+    return f"spec {spec} | checkpoint {ckpt} | backend {config.get('backend', '?')}"
+
+
+def _finite(xs: list[float], ys: list[float]) -> tuple[list[float], list[float]]:
+    """The points whose y is a number (iterations without an ended episode have none)."""
+    pairs = [(x, y) for x, y in zip(xs, ys, strict=True) if not math.isnan(y)]
+    return [p[0] for p in pairs], [p[1] for p in pairs]
+
+
+def plot_curves(run_dirs: list[str], out: str, labels: list[str] | None = None, x: str = "steps") -> None:
+    """One panel per metric and one of the reward terms, against env ``steps`` or wall ``minutes``; titled."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    if x not in ("steps", "minutes"):
+        raise RMAError(f"--x {x}: choose steps or minutes")
     labels = labels or [os.path.basename(os.path.normpath(d)) for d in run_dirs]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharey="row")
-    for run_dir, label in zip(run_dirs, labels, strict=True):
-        c = load_curve(run_dir)
-        minutes = [w / 60 for w in c["wall_s"]]
-        for row, key in enumerate(("fall_rate", "forward_speed")):
-            axes[row, 0].plot(c["steps"], c[key], label=label)
-            axes[row, 1].plot(minutes, c[key], label=label)
-    for row, name in enumerate(("fall rate", "forward speed (m/s)")):
-        axes[row, 0].set_ylabel(name)
-        for ax in axes[row]:
-            ax.grid(alpha=0.3)
-    axes[1, 0].set_xlabel("env steps")
-    axes[1, 1].set_xlabel("wall time (min)")
-    axes[0, 1].legend(fontsize=8)
+    curves = [load_curve(d) for d in run_dirs]
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
+    panels = list(axes.flat)
+    styles = ("-", "--", ":", "-.")
+    for i, (c, label) in enumerate(zip(curves, labels, strict=True)):
+        xs = c["steps"] if x == "steps" else [w / 60 for w in c["wall_s"]]
+        for ax, key in zip(panels, METRICS, strict=False):
+            ax.plot(*_finite(xs, c[key]), label=label, lw=1.2)
+        for name, values in c["terms"].items():
+            prefix = f"{label}: " if len(curves) > 1 else ""
+            panels[-1].plot(*_finite(xs, values), ls=styles[i % len(styles)], lw=1.0, label=prefix + name)
+    for ax, key in zip(panels, METRICS, strict=False):
+        ax.set_ylabel(LABELS[key])
+    panels[-1].set_ylabel("mean episode sum per term")
+    panels[-1].legend(fontsize=6, ncol=2)
+    panels[0].legend(fontsize=8)
+    for ax in panels:
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("env steps" if x == "steps" else "wall time (min)")
+    titles = [run_title(d) if len(run_dirs) == 1 else f"{label}: {run_title(d)}"
+              for d, label in zip(run_dirs, labels, strict=True)]
+    fig.suptitle("\n".join(titles), fontsize=9)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     fig.savefig(out, dpi=110)
