@@ -101,26 +101,35 @@ def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024,
     return result
 
 
+# How the counts and rates of the table relate (printed beside them; :mod:`rma.metrics` has the definitions).
+EXPLAIN = {
+    "episodes": "ended in the window: falls + time_outs",
+    "running": "still running at the end (did not fall)",
+    "fall_rate": "falls / (episodes + running)",
+    "survival": "envs that never fell",
+    "episode_length_frac": "mean ended-episode length / episode_s",
+}
+TABLE_KEYS = ("kind", "backend", "spec", "num_envs", "seconds", "episodes", "falls", "time_outs", "running",
+              "fall_rate", "survival", "episode_length_frac", "forward_speed", "tracking_error", "max_terrain_level",
+              "mean_terrain_level", "total_climb_height", "episode_reward")
+
+
+def format_value(v) -> str:
+    """A metric as table text: floats with 4 decimals, None as '-'."""
+    if v is None:
+        return "-"
+    return f"{v + 0.0:.4f}" if isinstance(v, float) else str(v)  # + 0.0 turns -0.0 into 0.0
+
+
+def table_rows(result: dict) -> list[tuple[str, str, str]]:
+    """``(name, value, note)`` rows of the eval table: headline metrics, then ``reward/<term>`` episode sums."""
+    rows = [(k, format_value(result.get(k)), EXPLAIN.get(k, "")) for k in TABLE_KEYS]
+    return rows + [(f"reward/{k}", format_value(v), "") for k, v in result["reward_terms"].items()]
+
+
 def format_table(result: dict) -> str:
     """A text table of the headline metrics (with how episodes, falls and fall rate relate) and per-term rewards."""
-    explain = {
-        "episodes": "ended in the window: falls + time_outs",
-        "running": "still running at the end (did not fall)",
-        "fall_rate": "falls / (episodes + running)",
-        "survival": "envs that never fell",
-        "episode_length_frac": "mean ended-episode length / episode_s",
-    }
-    keys = ("kind", "backend", "spec", "num_envs", "seconds", "episodes", "falls", "time_outs", "running",
-            "fall_rate", "survival", "episode_length_frac", "forward_speed", "tracking_error", "max_terrain_level",
-            "mean_terrain_level", "total_climb_height", "episode_reward")
-    rows = [(k, result.get(k), explain.get(k, "")) for k in keys]
-    rows += [(f"reward/{k}", v, "") for k, v in result["reward_terms"].items()]
-
-    def fmt(v):
-        if v is None:
-            return "-"
-        return f"{v + 0.0:.4f}" if isinstance(v, float) else str(v)  # + 0.0 turns -0.0 into 0.0
-
+    rows = table_rows(result)
     width = max(len(k) for k, _, _ in rows)
-    value_width = max(len(fmt(v)) for _, v, _ in rows)
-    return "\n".join(f"{k:<{width}}  {fmt(v):<{value_width}}  {note}".rstrip() for k, v, note in rows)
+    value_width = max(len(v) for _, v, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v:<{value_width}}  {note}".rstrip() for k, v, note in rows)
