@@ -96,7 +96,7 @@ def scene_model(spec):
                    rgb1=[0.78, 0.80, 0.83], rgb2=[0.62, 0.65, 0.69], mark=mujoco.mjtMark.mjMARK_EDGE,
                    markrgb=[0.85, 0.87, 0.9], width=256, height=256)
     floor_material = ms.add_material(name="checker", texrepeat=[2.0, 2.0], texuniform=True, reflectance=0.05)
-    floor_material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "checker"  # one 0.5 m square per texture tile
+    floor_material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "checker"  # 0.5 m squares (a 1 m period)
     floor = ms.geom(FLOOR_GEOM)
     floor.material, floor.rgba = "checker", [1.0, 1.0, 1.0, 1.0]
     floor.size = [20.0, 20.0, 0.05]  # a finite plane so the checker is drawn out to the horizon
