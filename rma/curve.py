@@ -104,7 +104,8 @@ def plot_curves(run_dirs: list[str], out: str, labels: list[str] | None = None, 
     for ax, key in zip(panels, METRICS, strict=False):
         ax.set_ylabel(LABELS[key])
     panels[-1].set_ylabel("mean episode sum per term")
-    panels[-1].legend(fontsize=6, ncol=2)
+    if any(c["terms"] for c in curves):
+        panels[-1].legend(fontsize=6, ncol=2)
     panels[0].legend(fontsize=8)
     for ax in panels:
         ax.grid(alpha=0.3)

@@ -4,9 +4,10 @@ The policy acts deterministically (mean actions).  Every env starts at
 ``spawn_level`` (0: the pit floor) with the curriculum off, runs ``seconds`` of
 simulated time, and is re-spawned when an episode ends.  Metric definitions:
 :mod:`rma.metrics`.  The whole rollout is one window: ``episodes`` (ended) =
-``falls`` + ``time_outs``, ``running`` episodes were still going at the end,
-and ``fall_rate = falls / (episodes + running)`` (a fall probability: an
-unfinished episode did not fall).  The table prints these relations.
+``falls`` + ``time_outs`` + ``nonfinite_ends``, ``running`` episodes were
+still going at the end, and ``fall_rate = falls / (falls + time_outs +
+running)`` (a fall probability: an unfinished episode did not fall).  The
+table prints these relations.
 """
 
 from __future__ import annotations
@@ -103,15 +104,16 @@ def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024,
 
 # How the counts and rates of the table relate (printed beside them; :mod:`rma.metrics` has the definitions).
 EXPLAIN = {
-    "episodes": "ended in the window: falls + time_outs",
+    "episodes": "ended in the window: falls + time_outs + nonfinite_ends",
+    "nonfinite_ends": "restarted on a non-finite state or reward",
     "running": "still running at the end (did not fall)",
-    "fall_rate": "falls / (episodes + running)",
+    "fall_rate": "falls / (falls + time_outs + running)",
     "survival": "envs that never fell",
     "episode_length_frac": "mean ended-episode length / episode_s",
 }
-TABLE_KEYS = ("kind", "backend", "spec", "num_envs", "seconds", "episodes", "falls", "time_outs", "running",
-              "fall_rate", "survival", "episode_length_frac", "forward_speed", "tracking_error", "max_terrain_level",
-              "mean_terrain_level", "total_climb_height", "episode_reward")
+TABLE_KEYS = ("kind", "backend", "spec", "num_envs", "seconds", "episodes", "falls", "time_outs", "nonfinite_ends",
+              "running", "fall_rate", "survival", "episode_length_frac", "forward_speed", "tracking_error",
+              "max_terrain_level", "mean_terrain_level", "total_climb_height", "episode_reward")
 
 
 def format_value(v) -> str:

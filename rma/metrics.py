@@ -2,12 +2,14 @@
 
 Definitions (the same in training logs and ``rma eval``):
 
-* ``episodes`` = ``falls`` + ``time_outs``: episodes that ended in the window,
-  by a spec termination (a fall) or by reaching ``episode_s`` (a time-out).
+* ``episodes`` = ``falls`` + ``time_outs`` + ``nonfinite_ends``: episodes that
+  ended in the window, by a spec termination (a fall), by reaching
+  ``episode_s`` (a time-out), or restarted because the state or reward went
+  non-finite (neither a fall nor a survival).
 * ``fall_rate``: ``falls / (falls + time_outs + running)``.  ``running`` is 0
   in training (an episode still running when an iteration's window closes is
-  counted in the window where it ends), so there it is falls / episodes ended;
-  ``None`` when no episode ended.  ``rma eval`` passes ``running=`` the
+  counted in the window where it ends), so there it is falls / (falls +
+  time-outs); ``None`` when no episode fell or timed out.  ``rma eval`` passes ``running=`` the
   episodes still running when its single window (the whole rollout) closes
   (they did not fall), so there it is a fall probability.
 * ``survival``: fraction of envs with no fall in the window.
@@ -79,12 +81,13 @@ class EpisodeStats:
                                          self.window_climb.mean(), self.env_fell.float().mean()]),
                             self.ep_terms]).tolist()
         ended, falls, time_outs, ep_reward, ep_length, steps, speed, track, lmax, lmean, climb, fell = packed[:12]
-        counted = ended + running
+        counted = falls + time_outs + running
         per_ep = max(ended, 1.0)
         return {
             "episodes": int(ended),
             "falls": int(falls),
             "time_outs": int(time_outs),
+            "nonfinite_ends": int(ended - falls - time_outs),
             "running": int(running),
             "fall_rate": falls / counted if counted else None,
             "survival": 1.0 - fell,

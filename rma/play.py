@@ -50,7 +50,7 @@ def rollout(env, policy, steps: int, shown: int = 1) -> Rollout:
     cmd_index = env.command_names.index(env.speed_command) if env.speed_command else None
 
     def snapshot():
-        speed = env.state["base_lin_vel"][:k, env.forward_index].cpu().numpy()
+        speed = env.state["base_lin_vel"][:k, env.task.forward_index].cpu().numpy()
         command = env.commands[:k, cmd_index].cpu().numpy() if cmd_index is not None else None
         return _qpos(env)[:k], speed, command
 

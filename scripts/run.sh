@@ -40,8 +40,8 @@ print(f"\n== summary ==\ntrained: teacher, {spec} on mjx: {len(c['steps'])} iter
 for backend in ("mjx", "torch_mujoco"):
     with open(os.path.join(run, f"eval_{backend}.json")) as fh:
         r = json.load(fh)
-    print(f"eval {backend:<12}: fall_rate {r['fall_rate']:.3f} ({r['falls']} falls / {r['episodes']} ended + "
-          f"{r.get('running', 0)} running), survival {r.get('survival', float('nan')):.3f}, "
+    print(f"eval {backend:<12}: fall_rate {r['fall_rate']:.3f} (falls {r['falls']}, time-outs {r['time_outs']}, "
+          f"running {r.get('running', 0)}), survival {r.get('survival', float('nan')):.3f}, "
           f"forward_speed {r['forward_speed']:+.2f} m/s  ({r['num_envs']} envs, {r['seconds']:g} s)")
 EOF
 cat <<EOF

@@ -70,10 +70,10 @@ def test_the_page_is_self_contained_and_escapes_the_spec(page):
 def test_the_eval_counts_add_up_and_face_the_report_bar(page):
     out, measured = page
     r = measured["eval"]
-    assert r["episodes"] == r["falls"] + r["time_outs"]
-    assert r["fall_rate"] == pytest.approx(r["falls"] / (r["episodes"] + r["running"]))
+    assert r["episodes"] == r["falls"] + r["time_outs"] + r["nonfinite_ends"]
+    assert r["fall_rate"] == pytest.approx(r["falls"] / (r["falls"] + r["time_outs"] + r["running"]))
     assert [row["metric"] for row in measured["bar"]] == ["fall_rate", "tracking_error"]
-    assert "falls / (episodes + running)" in out.read_text()
+    assert "falls / (falls + time_outs + running)" in out.read_text()
     shares = measured["shares"]
     assert sum(s["share"] for s in shares) == pytest.approx(1.0)
     assert shares == sorted(shares, key=lambda s: -s["share"])  # the dominant term first
@@ -140,5 +140,5 @@ def test_eval_json_says_where_it_went_and_the_table_explains_its_counts(tmp_path
     text = capsys.readouterr().out
     assert rc == 0 and out.is_file()
     assert text.rstrip().endswith(f"rma: wrote {out}")
-    assert re.search(r"^episodes\s+\d+\s+ended in the window: falls \+ time_outs$", text, re.M)
-    assert re.search(r"^fall_rate\s+\S+\s+falls / \(episodes \+ running\)$", text, re.M)
+    assert re.search(r"^episodes\s+\d+\s+ended in the window: falls \+ time_outs \+ nonfinite_ends$", text, re.M)
+    assert re.search(r"^fall_rate\s+\S+\s+falls / \(falls \+ time_outs \+ running\)$", text, re.M)
