@@ -80,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
             e.add_argument("--plot", help="also write a PNG of env 0's reward terms over the rollout")
             e.add_argument("--width", type=int, default=480, help="video width in pixels (default 480)")
             e.add_argument("--height", type=int, default=360, help="video height in pixels (default 360)")
+            e.add_argument("--fps", type=float, default=50.0, help="frames per second, at most 50 (default 50)")
 
     c = sub.add_parser("curve", help="learning-curve PNG from run directories")
     c.add_argument("--run-dir", nargs="+", required=True, help="one or more run directories")
@@ -151,7 +152,7 @@ def _run(argv: list[str] | None) -> int:
 
     play(args.checkpoint, args.backend, args.spec, args.out, plot=args.plot, seconds=args.seconds,
          num_envs=args.num_envs, device=device, seed=args.seed, commands=commands,
-         spawn_level=args.spawn_level, width=args.width, height=args.height)
+         spawn_level=args.spawn_level, width=args.width, height=args.height, fps=args.fps)
     return 0
 
 

@@ -103,6 +103,8 @@ def plot_curves(run_dirs: list[str], out: str, labels: list[str] | None = None, 
             panels[-1].plot(*_finite(xs, values), ls=styles[i % len(styles)], lw=1.0, label=prefix + name)
     for ax, key in zip(panels, METRICS, strict=False):
         ax.set_ylabel(LABELS[key])
+        if not any(not math.isnan(v) for c in curves for v in c[key]):  # e.g. a run logged before this metric
+            ax.text(0.5, 0.5, "not in metrics.csv", ha="center", va="center", transform=ax.transAxes, color="0.4")
     panels[-1].set_ylabel("mean episode sum per term")
     if any(c["terms"] for c in curves):
         panels[-1].legend(fontsize=6, ncol=2)

@@ -247,21 +247,23 @@ def record(ckpt_path: str, backend: str, spec_path: str, seconds: float = 5.0, n
     return env, rollout(env, policy, steps, shown=min(num_envs, MAX_TILES))
 
 
-def frame_every(dt: float) -> int:
-    """Render every n-th pose so the video stays at or below ``_FPS_MAX``."""
-    return max(1, int(round(1.0 / (dt * _FPS_MAX))))
+def frame_every(dt: float, fps: float = _FPS_MAX) -> int:
+    """Render every n-th pose so the video stays at or below ``fps`` (and GIF's ``_FPS_MAX``)."""
+    return max(1, int(round(1.0 / (dt * min(fps, _FPS_MAX)))))
 
 
 def play(ckpt_path: str, backend: str, spec_path: str, out: str, plot: str | None = None, seconds: float = 5.0,
          num_envs: int = 1, device: str = "cpu", seed: int = 0, commands: dict | None = None,
-         spawn_level: int = 0, width: int = 480, height: int = 360) -> dict:
+         spawn_level: int = 0, width: int = 480, height: int = 360, fps: float = _FPS_MAX) -> dict:
     """Render ``seconds`` of the policy to ``out`` (.gif/.mp4) and optionally plot env 0's reward terms."""
     if os.path.splitext(out)[1].lower() not in (".gif", ".mp4"):
         raise RMAError(f"--out {out}: must end in .gif or .mp4")
     if width < 16 or height < 16:
         raise RMAError(f"--width/--height {width}x{height}: must be at least 16x16")
+    if fps <= 0:
+        raise RMAError(f"--fps {fps}: must be > 0")
     env, run = record(ckpt_path, backend, spec_path, seconds, num_envs, device, seed, commands, spawn_level)
-    every = frame_every(env.dt)
+    every = frame_every(env.dt, fps)
     frames = render(env.spec, run, width, height, every)
     write_video(out, frames, fps=1.0 / (env.dt * every))
     if plot:

@@ -201,7 +201,7 @@ def _curves_png(run_dir: str) -> bytes:
 def _gif(spec, run) -> bytes:
     from rma.play import frame_every, render, write_video
 
-    every = max(frame_every(run.dt), 2)  # 25 fps keeps the page small
+    every = frame_every(run.dt, 25.0)  # 25 fps keeps the page small
     frames = render(spec, run, *_GIF_SIZE, every=every)
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "rollout.gif")
