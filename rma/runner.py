@@ -92,8 +92,8 @@ class Loop:
                 last_save = time.time()
             if stop:
                 if self.dist.is_main:
-                    print(f"rma: stopping after {elapsed / 60:.1f} min (--max-minutes {cfg.max_minutes}); "
-                          f"resume with --resume {cfg.run_dir}", flush=True)
+                    self.logger.message(f"rma: stopping after {elapsed / 60:.1f} min (--max-minutes "
+                                        f"{cfg.max_minutes}); resume with --resume {cfg.run_dir}")
                 break
         return metrics
 

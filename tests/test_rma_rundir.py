@@ -183,7 +183,7 @@ def test_metrics_csv_rows_stay_as_wide_as_the_header(tmp_path):
     log.log(1, {"reward": 2.0, "reward_terms": {"a": 0.6}, "nonfinite": {"term/a": 3}})  # a new column
     log.log(2, {"reward": 3.0})  # a missing one
     lines = csv_lines(run)
-    assert lines[0] == ["iteration", "reward", "term/a", "nonfinite/term/a"]
+    assert lines[0] == ["iteration", "reward", "Episode_Reward/a", "nonfinite/term/a"]
     assert lines[1:] == [["0", "1.0", "0.5", ""], ["1", "2.0", "0.6", "3"], ["2", "3.0", "", ""]]
     with open(os.path.join(run, "metrics.csv"), "a") as fh:
         fh.write("3,4.0,0")  # a row torn by a kill mid-write

@@ -142,7 +142,7 @@ def test_a_non_finite_reward_resets_the_env_masks_the_sample_and_names_the_term(
     assert (~step.valid).all() and step.dones.all() and not step.time_outs.any()
     assert torch.isfinite(step.rewards).all() and (step.rewards == 0).all() and torch.isfinite(step.obs).all()
     assert env.episode_length.tolist() == [0.0, 0.0, 0.0]  # re-spawned
-    assert env.read_nonfinite() == {"reward/bad": 3}
+    assert env.read_nonfinite()["by_name"] == {"reward/bad": 3}
     m = env.stats.read(env.dt, True)
     assert m["falls"] == 0 and m["time_outs"] == 0  # neither a fall nor a time-out
 
