@@ -70,6 +70,7 @@ class FusedDriver:
         self.num_envs = int(backend.num_envs)
         self._donate = backend.device.platform != "cpu"
         self._es = self._ts = None  # ours from reset() on: donated call after call
+        self._factors = self._torch(backend.env_factors).clone()  # until the first reset
         self._key = jax.device_put(jax.random.PRNGKey(int(seed)), backend.device)
         self._packed = None
         donate = (0, 1, 2) if self._donate else ()

@@ -68,8 +68,11 @@ class PPO:
     def __init__(self, model: ActorCritic, cfg: PPOConfig, num_envs: int, obs_dim: int, factor_dim: int,
                  num_actions: int, device):
         self.model, self.cfg, self.device = model, cfg, device
-        self.learning_rate = cfg.learning_rate
-        self.optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate)
+        # the learning rate lives on the device, so the adaptive schedule never waits for the host;
+        # fused Adam takes a tensor learning rate on CUDA (the CPU's default implementation does too)
+        self.lr = torch.tensor(float(cfg.learning_rate), device=device)
+        fused = {"fused": True} if torch.device(device).type == "cuda" else {}
+        self.optimizer = torch.optim.Adam(model.parameters(), lr=self.lr, **fused)
         self.storage = RolloutStorage(cfg.num_steps_per_env, num_envs, obs_dim, factor_dim, num_actions, device)
 
     @torch.no_grad()
@@ -141,7 +144,7 @@ class PPO:
         s.step = 0
         if self._global_valid_count() == 0:  # the one host read of the rollout's validity
             return {"surrogate": None, "value": None, "entropy": None, "kl": None,
-                    "learning_rate": torch.tensor(self.learning_rate), "noise_std": self.model.std.detach().mean()}
+                    "learning_rate": self.lr.clone(), "noise_std": self.model.std.detach().mean()}
         flat = {k: getattr(s, k).flatten(0, 1) for k in ("obs", "factors", "actions", "log_probs", "values",
                                                           "returns", "advantages", "mu", "sigma", "valid")}
         batch = flat["obs"].shape[0]
@@ -157,7 +160,7 @@ class PPO:
                     sums[k] += losses[k]
                 updates += 1
         out = {k: v / updates for k, v in sums.items()}
-        out["learning_rate"] = torch.tensor(self.learning_rate)
+        out["learning_rate"] = self.lr.clone()
         out["noise_std"] = self.model.std.detach().mean()
         return out
 
@@ -211,15 +214,20 @@ class PPO:
                 "kl": kl}
 
     def _adapt_learning_rate(self, kl: torch.Tensor) -> None:
-        """rsl_rl rule: lr /= 1.5 when KL > 2*target, lr *= 1.5 when KL < target/2 (bounded 1e-5..1e-2)."""
-        # one host read per minibatch (not per env step); the branch needs the value
-        kl_value = float(kl)
-        if kl_value > 2.0 * self.cfg.desired_kl:
-            self.learning_rate = max(1e-5, self.learning_rate / 1.5)
-        elif 0.0 < kl_value < 0.5 * self.cfg.desired_kl:
-            self.learning_rate = min(1e-2, self.learning_rate * 1.5)
-        for group in self.optimizer.param_groups:
-            group["lr"] = self.learning_rate
+        """rsl_rl rule: lr /= 1.5 when KL > 2*target, lr *= 1.5 when KL < target/2 (bounded 1e-5..1e-2).
+
+        Computed on the device, in place in the tensor the optimiser reads: no host synchronisation.
+        """
+        target = self.cfg.desired_kl
+        lower = (self.lr / 1.5).clamp_min(1e-5)  # the step was too large
+        higher = (self.lr * 1.5).clamp_max(1e-2)  # the step was too timid
+        timid = (kl > 0) & (kl < 0.5 * target)
+        self.lr.copy_(torch.where(kl > 2.0 * target, lower, torch.where(timid, higher, self.lr)))
+
+    @property
+    def learning_rate(self) -> float:
+        """The current learning rate (a host read: for logs and checkpoints only)."""
+        return float(self.lr)
 
     def state_dict(self) -> dict:
         """Optimiser state and current learning rate (for checkpoints)."""
@@ -228,9 +236,9 @@ class PPO:
     def load_state_dict(self, state: dict) -> None:
         """Restore :meth:`state_dict` output."""
         self.optimizer.load_state_dict(state["optimizer"])
-        self.learning_rate = float(state["learning_rate"])
+        self.lr.fill_(float(state["learning_rate"]))
         for group in self.optimizer.param_groups:
-            group["lr"] = self.learning_rate
+            group["lr"] = self.lr  # the loaded state carries a copy; the schedule writes this tensor
 
 
 def _all_reduce_gradients(model: torch.nn.Module) -> None:
