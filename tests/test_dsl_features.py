@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -200,4 +202,4 @@ def test_generated_source_is_plain_python(feat):
         tree = ast.parse(c.source)
         names = [n.name for n in tree.body if isinstance(n, ast.FunctionDef)]
         assert names[-2:] == ["reward", "terminations"] and "reward_elementwise" in names
-        assert "import math" in c.source  # exp(k) of a param is computed with math
+        assert "import math" not in c.source and repr(math.exp(2.0)) in c.source  # exp(k) is folded when checked

@@ -5,15 +5,21 @@ anything outside the small expression language (attribute access other than
 swizzles and ``commands.NAME``, unknown calls, lambdas, comprehensions,
 strings, dunder names, ...) is a located :class:`SpecError`.  User text is
 never evaluated.  Per-env shapes are ``()`` or ``(k,)``; see ``docs/specs.md``.
+Expressions are bounded (length, nesting depth, digits of a number), and every
+constant sub-expression is folded here (:mod:`rewardspec.dsl.fold`), so what
+passes the check also compiles and never raises at run time.
 """
 
 from __future__ import annotations
 
 import ast
+import math
+import re
 from dataclasses import dataclass, field, replace
 
 from rewardspec import state as schema
-from rewardspec.dsl.errors import SpecError, did_you_mean, shift_where
+from rewardspec.dsl.errors import SpecError, did_you_mean, excerpt, shift_where
+from rewardspec.dsl.fold import FLOAT32_MAX, FoldError, value_of
 from rewardspec.dsl.ir import (
     Bin,
     Call,
@@ -27,6 +33,7 @@ from rewardspec.dsl.ir import (
     Swizzle,
     Type,
     Unary,
+    render,
 )
 
 ELEMENTWISE = ("square", "abs", "exp", "log", "sqrt", "tanh")
@@ -36,6 +43,10 @@ BOOL_REDUCTIONS = ("any", "all")
 BATCH_FNS = ("env_mean",)  # over the env batch, broadcast back (legged_gym's torch.mean in Algorithm 4)
 FUNCTIONS = (*ELEMENTWISE, "clip", *BINARY_FNS, "where", *REDUCTIONS, *BOOL_REDUCTIONS, *BATCH_FNS)
 RESERVED = ("dt", "commands", "True", "False", *FUNCTIONS)
+MAX_EXPR_CHARS = 10_000  # characters of one expression
+MAX_DEPTH = 64  # nesting levels of one expression (a + b + c ... counts one level per operator)
+MAX_DIGITS = 40  # digits of one number literal
+_LONG_NUMBER = re.compile(r"(?<![\w.])\d[\d_]{" + str(MAX_DIGITS) + ",}")
 SELECTORS = (*schema.JOINT_NAMES, *schema.LEG_NAMES, *schema.LEG_GROUPS, *schema.JOINT_GROUPS)
 
 _OPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**",
@@ -106,9 +117,14 @@ class _Checker:
         text = self.text
         if not text.strip():
             self.fail(None, "empty expression")
+        if len(text) > MAX_EXPR_CHARS:
+            self.fail(None, f"expression is {len(text)} characters long; the limit is {MAX_EXPR_CHARS}")
         for i, ch in enumerate(text):
-            if ord(ch) > 127:
-                self.fail(i, f"non-ASCII character {ch!r}")  # (self.lead is still 0 here)
+            if ord(ch) > 127 or (not ch.isprintable() and ch not in "\n\r\t"):
+                self.fail(i, f"{'non-ASCII' if ord(ch) > 127 else 'control'} character {ascii(ch)}")
+        long_number = _LONG_NUMBER.search(text)
+        if long_number:
+            self.fail(long_number.start(), f"number with more than {MAX_DIGITS} digits")
         flat = text.replace("\n", " ").replace("\r", " ").replace("\t", " ")
         lead = len(flat) - len(flat.lstrip())  # ast rejects leading blanks as an indent: parse without them
         self.lead = lead
@@ -117,8 +133,9 @@ class _Checker:
         except SyntaxError as exc:
             col = (exc.offset - 1) if exc.offset else None
             self.fail(col, f"syntax error: {exc.msg}")
-        except (ValueError, RecursionError, MemoryError) as exc:  # null bytes, absurd nesting
-            self.fail(None, f"cannot parse expression: {exc}")
+        except (ValueError, RecursionError, MemoryError):  # absurd nesting
+            self.fail(None, "expression too complex to parse")
+        self._no_deep_nesting(tree.body)
         for node in ast.walk(tree):  # injection vectors first, wherever they hide in the tree
             name = node.id if isinstance(node, ast.Name) else node.attr if isinstance(node, ast.Attribute) else None
             if name is not None:
@@ -126,19 +143,45 @@ class _Checker:
                 self._no_dunder(name, col)
         return self.visit(tree.body)
 
+    def _no_deep_nesting(self, root: ast.AST):
+        """Reject expressions nested deeper than MAX_DEPTH before anything recursive looks at them."""
+        stack = [(root, 1)]
+        while stack:
+            n, d = stack.pop()
+            if d > MAX_DEPTH:
+                self.fail(getattr(n, "col_offset", None),
+                          f"expression nested more than {MAX_DEPTH} levels deep; split it into terms or params")
+            stack.extend((c, d + 1) for c in ast.iter_child_nodes(n) if isinstance(c, ast.expr))
+
     # -- nodes ---------------------------------------------------------------------------------------------
     def visit(self, n: ast.AST) -> Node:
         method = getattr(self, "v_" + type(n).__name__, None)
         if method is None:
             msg = _REJECTED.get(type(n), f"'{type(n).__name__}' is not part of the expression language")
             self.fail(getattr(n, "col_offset", None), msg)
-        return method(n)
+        return self._folded(method(n))
+
+    def _folded(self, node: Node) -> Node:
+        """``node`` with its constant value computed (a located error when it has no finite value)."""
+        if not node.t.const or node.t.value is not None:
+            return node
+        try:
+            value = value_of(node)
+        except FoldError as exc:
+            self.fail(node.col, f"constant '{excerpt(render(node), 60)}' {exc}")
+        return replace(node, t=replace(node.t, value=value))
 
     def v_Constant(self, n: ast.Constant) -> Node:
         if isinstance(n.value, bool):
-            return Const(n.value, col=n.col_offset, t=Type(dtype="bool", const=True))
+            return Const(n.value, col=n.col_offset, t=Type(dtype="bool", const=True, value=n.value))
         if isinstance(n.value, (int, float)):
-            return Const(float(n.value), col=n.col_offset, t=Type(const=True))
+            try:
+                value = float(n.value)
+            except OverflowError:
+                value = math.inf
+            if not math.isfinite(value) or abs(value) > FLOAT32_MAX:
+                self.fail(n.col_offset, f"number out of range: float32 holds |x| up to {FLOAT32_MAX:.4g}")
+            return Const(value, col=n.col_offset, t=Type(const=True, value=value))
         kind = "strings" if isinstance(n.value, (str, bytes)) else f"'{n.value!r}'"
         self.fail(n.col_offset, f"{kind} are not allowed" if kind == "strings" else f"{kind} is not allowed")
 
@@ -146,12 +189,13 @@ class _Checker:
         name = n.id
         self._no_dunder(name, n.col_offset)
         if name in self.scope.params:
-            return ParamRef(name, float(self.scope.params[name]), col=n.col_offset, t=Type(const=True))
+            value = float(self.scope.params[name])
+            return ParamRef(name, value, col=n.col_offset, t=Type(const=True, value=value))
         if name in schema.FIELDS:
             f = schema.FIELDS[name]
             return FieldRef(name, col=n.col_offset, t=_field_type(f))
         if name == "dt":
-            return Dt(self.scope.dt, col=n.col_offset, t=Type(const=True))
+            return Dt(self.scope.dt, col=n.col_offset, t=Type(const=True, value=float(self.scope.dt)))
         if name == "commands":
             self.fail(n.col_offset, "'commands' needs a command name, e.g. commands.vel_z")
         if name in FUNCTIONS:
@@ -159,7 +203,7 @@ class _Checker:
         if name in SELECTORS:
             self.fail(n.col_offset, f"'{name}' selects joints or legs; use it in brackets, e.g. dof_pos[{name}]")
         known = [*self.scope.params, *schema.FIELDS, "dt"]
-        self.fail(n.col_offset, f"unknown name '{name}'{did_you_mean(name, known)}")
+        self.fail(n.col_offset, f"unknown name '{excerpt(name)}'{did_you_mean(name, known)}")
 
     def v_Attribute(self, n: ast.Attribute) -> Node:
         self._no_dunder(n.attr, n.end_col_offset - len(n.attr))
@@ -167,7 +211,7 @@ class _Checker:
             cmds = self.scope.commands
             if n.attr not in cmds:
                 declared = ", ".join(cmds) if cmds else "none declared"
-                self.fail(n.col_offset, f"unknown command '{n.attr}'{did_you_mean(n.attr, cmds)} "
+                self.fail(n.col_offset, f"unknown command '{excerpt(n.attr)}'{did_you_mean(n.attr, cmds)} "
                           f"(commands: {declared})")
             return CommandRef(n.attr, col=n.col_offset, t=Type())
         base = self.visit(n.value)
@@ -192,11 +236,11 @@ class _Checker:
             return x
         if isinstance(n.op, ast.USub):
             if isinstance(x, Const):  # fold literals so that "-0.5" is one constant, as in the Python DSL
-                return Const(-float(x.value), col=n.col_offset, t=Type(const=True))
-            return Unary("-", x, col=n.col_offset, t=replace(x.t, dtype="float"))
+                return Const(-float(x.value), col=n.col_offset, t=Type(const=True, value=-float(x.value)))
+            return Unary("-", x, col=n.col_offset, t=replace(x.t, dtype="float", value=None))
         if isinstance(n.op, ast.Not):
             self._boolean(x, "'not'")
-            return Unary("not", x, col=n.col_offset, t=x.t)
+            return Unary("not", x, col=n.col_offset, t=replace(x.t, value=None))
         self.fail(n.col_offset, f"operator '{_OP_TEXT.get(type(n.op), '?')}' is not supported")
 
     def v_BinOp(self, n: ast.BinOp) -> Node:
@@ -205,12 +249,17 @@ class _Checker:
             self.fail(n.col_offset, f"operator '{_OP_TEXT.get(type(n.op), '?')}' is not supported"
                       + (" (use 'and'/'or'/'not' for booleans)" if isinstance(n.op, (ast.BitAnd, ast.BitOr)) else ""))
         a, b = self.visit(n.left), self.visit(n.right)
-        if op == "/" and isinstance(b, Const) and float(b.value) == 0.0:
+        if op == "/" and b.t.const and 0.0 in (b.t.value if isinstance(b.t.value, tuple) else (b.t.value,)):
             self.fail(n.right.col_offset, "division by zero")
         t = self._broadcast(n.col_offset, op, a, b)
         return Bin(op, a, b, col=n.col_offset, t=replace(t, dtype="float"))
 
     def v_Compare(self, n: ast.Compare) -> Node:
+        ops = [_OPS.get(type(o)) for o in n.ops]
+        if len(ops) > 1 and not (set(ops) <= {"<", "<="} or set(ops) <= {">", ">="}):
+            self.fail(n.comparators[1].col_offset - 1 if n.comparators[1].col_offset else n.col_offset,
+                      f"chained comparison '{' ... '.join(str(o) for o in ops)}' is ambiguous: only ranges "
+                      "(lo < x <= hi) may chain; use 'and', or parentheses around each comparison")
         out = None
         left_ast, left = n.left, self.visit(n.left)
         for op_ast, right_ast in zip(n.ops, n.comparators, strict=True):
@@ -219,7 +268,7 @@ class _Checker:
                 self.fail(right_ast.col_offset, f"operator '{_OP_TEXT.get(type(op_ast), '?')}' is not supported")
             right = self.visit(right_ast)
             t = self._broadcast(left_ast.col_offset, op, left, right)
-            cmp = Bin(op, left, right, col=left_ast.col_offset, t=replace(t, dtype="bool"))
+            cmp = self._folded(Bin(op, left, right, col=left_ast.col_offset, t=replace(t, dtype="bool")))
             out = cmp if out is None else self._logic("and", out, cmp, n.col_offset)
             left_ast, left = right_ast, right
         return out
@@ -245,7 +294,7 @@ class _Checker:
         fn = n.func.id
         self._no_dunder(fn, n.col_offset)
         if fn not in FUNCTIONS:
-            self.fail(n.col_offset, f"unknown function '{fn}'{did_you_mean(fn, FUNCTIONS)}")
+            self.fail(n.col_offset, f"unknown function '{excerpt(fn)}'{did_you_mean(fn, FUNCTIONS)}")
         if n.keywords:
             self.fail(n.keywords[0].value.col_offset - len(n.keywords[0].arg or "") - 1,
                       f"{fn}() takes positional arguments only")
@@ -255,7 +304,7 @@ class _Checker:
     # -- helpers -------------------------------------------------------------------------------------------
     def _no_dunder(self, name: str, col: int):
         if name.startswith("__") or name.endswith("__"):
-            self.fail(col, f"dunder names like '{name}' are not allowed")
+            self.fail(col, f"dunder names like '{excerpt(name)}' are not allowed")
 
     def _boolean(self, x: Node, what: str):
         if x.t.dtype != "bool":
@@ -263,7 +312,7 @@ class _Checker:
 
     def _logic(self, op: str, a: Node, b: Node, col: int) -> Node:
         t = self._broadcast(col, op, a, b)
-        return Bin(op, a, b, col=col, t=replace(t, dtype="bool"))
+        return self._folded(Bin(op, a, b, col=col, t=replace(t, dtype="bool")))
 
     def _broadcast(self, col: int, what: str, *xs: Node) -> Type:
         """Type of combining ``xs`` elementwise (shape, kind, labels); constness is the AND of theirs."""
@@ -346,7 +395,7 @@ class _Checker:
             self.fail(col, f"{fn}() takes {want} argument{'s' if want > 1 else ''}, got {len(args)}{hint}")
         if fn in ELEMENTWISE or fn in BATCH_FNS:
             x = args[0]
-            return Call(fn, args, col=col, t=replace(x.t, dtype="float"))
+            return Call(fn, args, col=col, t=replace(x.t, dtype="float", value=None))
         if fn in REDUCTIONS or fn in BOOL_REDUCTIONS:
             x = args[0]
             if not x.t.shape:

@@ -1,15 +1,41 @@
-"""The one error type of the spec language, and the "did you mean" helper.
+"""The one error type of the spec language, and the helpers that keep its text one short line.
 
 Every problem found in a spec is a :class:`SpecError` whose text is one line,
 ``path/to/spec.yaml:LINE:COL: <context>: <what is wrong>``.  The CLI prints
 exactly that line and exits non-zero; nothing in the DSL raises anything else
-for bad user input.
+for bad user input.  User text quoted in a message goes through
+:func:`excerpt`, and every part of the line is cut to a bounded length, so a
+1 MB name or a foreign file never floods the terminal.  ``rewardspec check``
+reports every error of a file: a :class:`SpecError` may carry the others in
+``errors``.
 """
 
 from __future__ import annotations
 
 import difflib
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
+
+MAX_WHERE = 160  # characters of "file:line:col" kept (the path is cut in the middle)
+MAX_CONTEXT = 64
+MAX_MESSAGE = 200
+
+
+def excerpt(text, limit: int = 40) -> str:
+    """``text`` as one printable line of at most ``limit`` characters (control characters escaped, cut with ...)."""
+    text = str(text)
+    out = []
+    for ch in text[: limit + 1]:
+        out.append(ch if ch.isprintable() else ascii(ch)[1:-1])
+    flat = "".join(out)
+    return flat if len(flat) <= limit and len(text) <= limit else flat[: max(limit - 3, 0)] + "..."
+
+
+def _cut_middle(text: str, limit: int) -> str:
+    text = excerpt(text, 10 * limit)
+    if len(text) <= limit:
+        return text
+    half = (limit - 3) // 2
+    return text[:half] + "..." + text[-(limit - 3 - half):]
 
 
 class SpecError(ValueError):
@@ -17,18 +43,35 @@ class SpecError(ValueError):
 
     ``where`` is ``"file:line:col"`` (or ``""``), ``context`` names the term or
     section (``lin_vel_z``, ``init.joints``), ``message`` says what is wrong.
-    ``str(err)`` joins them as ``where: context: message``.
+    ``str(err)`` joins them as ``where: context: message``, each part cut to a
+    bounded length.  ``errors`` lists every problem found (this one first);
+    :meth:`collect` builds one error out of several.
     """
 
     def __init__(self, where: str, context: str, message: str):
-        self.where = where
-        self.context = context
-        self.message = message
-        super().__init__(": ".join(p for p in (where, context, message) if p))
+        self.where = _cut_middle(where, MAX_WHERE)
+        self.context = excerpt(context, MAX_CONTEXT)
+        self.message = excerpt(message, MAX_MESSAGE)
+        self.errors: tuple[SpecError, ...] = (self,)
+        super().__init__(": ".join(p for p in (self.where, self.context, self.message) if p))
+
+    @classmethod
+    def collect(cls, errors: Sequence[SpecError]) -> SpecError:
+        """One error standing for ``errors`` (in order): the first one's text, all of them in ``errors``."""
+        first = errors[0]
+        out = cls(first.where, first.context, first.message)
+        out.errors = tuple(e2 for e in errors for e2 in e.errors)
+        return out
+
+    def lines(self) -> list[str]:
+        """Every error this one carries, one line each."""
+        return [str(e) for e in self.errors]
 
 
 def did_you_mean(name: str, options: Iterable[str]) -> str:
     """`` (did you mean 'x'?)`` for the closest of ``options``, or ``""`` when none is close."""
+    if len(name) > 100:  # nothing we offer is that long; skip the comparison
+        return ""
     close = difflib.get_close_matches(name, list(options), n=1, cutoff=0.6)
     return f" (did you mean '{close[0]}'?)" if close else ""
 

@@ -26,6 +26,7 @@ class Type:
     kind: str | None = None
     labels: tuple[str, ...] | None = None
     const: bool = False
+    value: object = field(default=None, compare=False)
 
     def describe(self) -> str:
         """Short human text, e.g. ``a bool (3,) xyz vector``."""
@@ -146,6 +147,16 @@ class Call(Node):
     t: Type | None = _meta()
 
 
+@dataclass(frozen=True)
+class TermRef(Node):
+    """``terminations.NAME`` (in a reward, observation or metric): that termination's checked expression."""
+
+    name: str
+    expr: Node
+    col: int | None = _meta()
+    t: Type | None = _meta()
+
+
 ARITH = ("+", "-", "*", "/", "**")
 COMPARE = ("<", "<=", ">", ">=", "==", "!=")
 LOGIC = ("and", "or")
@@ -180,6 +191,8 @@ def _render(node: Node) -> tuple[str, int]:
         return node.name, atom
     if isinstance(node, CommandRef):
         return f"commands.{node.name}", atom
+    if isinstance(node, TermRef):
+        return f"terminations.{node.name}", atom
     if isinstance(node, Dt):
         return "dt", atom
     if isinstance(node, Swizzle):
@@ -203,16 +216,35 @@ def _render(node: Node) -> tuple[str, int]:
     raise TypeError(f"not an IR node: {node!r}")
 
 
+def depth(node: Node) -> int:
+    """Nesting depth of ``node`` (a leaf is 1), computed without recursion."""
+    deepest, stack = 0, [(node, 1)]
+    while stack:
+        n, d = stack.pop()
+        deepest = max(deepest, d)
+        stack.extend((c, d + 1) for c in children(n))
+    return deepest
+
+
+def children(node: Node) -> tuple[Node, ...]:
+    """The direct sub-expressions of ``node``."""
+    if isinstance(node, (Swizzle, Index)):
+        return (node.base,)
+    if isinstance(node, Unary):
+        return (node.x,)
+    if isinstance(node, Bin):
+        return (node.a, node.b)
+    if isinstance(node, Call):
+        return tuple(node.args)
+    if isinstance(node, TermRef):
+        return (node.expr,)
+    return ()
+
+
 def walk(node: Node):
     """Yield ``node`` and all its descendants (pre-order)."""
-    yield node
-    if isinstance(node, (Swizzle, Index)):
-        yield from walk(node.base)
-    elif isinstance(node, Unary):
-        yield from walk(node.x)
-    elif isinstance(node, Bin):
-        yield from walk(node.a)
-        yield from walk(node.b)
-    elif isinstance(node, Call):
-        for a in node.args:
-            yield from walk(a)
+    stack = [node]
+    while stack:
+        n = stack.pop()
+        yield n
+        stack.extend(reversed(children(n)))

@@ -6,15 +6,22 @@ change one term's ``scale`` only), any other value replaces the parent's, and
 ``null`` deletes a parent key (``collision: null`` drops that term).  Merged
 values keep the position of the file that wrote them, so errors point into
 the right file.
+
+Spec files are read with bounds: regular files only (no FIFO, device or
+directory), at most :data:`MAX_SPEC_BYTES` each, UTF-8 text; a parent named by
+``extends`` must be a ``.yaml``/``.yml`` file.  Errors quote at most a short
+excerpt of a file's text.
 """
 
 from __future__ import annotations
 
 import os
+import re
+import stat
 
 from rewardspec import state as schema
 from rewardspec.dsl.check import RESERVED, Scope, parse
-from rewardspec.dsl.errors import SpecError, did_you_mean
+from rewardspec.dsl.errors import SpecError, did_you_mean, excerpt
 from rewardspec.dsl.ir import FieldRef, ParamRef, walk
 from rewardspec.dsl.sections import (
     ROBOTS,
@@ -34,6 +41,8 @@ from rewardspec.spec import Control, Randomization, Spec, Term, Terrain
 SECTIONS = ("name", "description", "extends", "robot", "control", "init", "commands", "rewards", "terminations",
             "terrain", "randomization", "params", "episode_s", "reward_clip_min")
 MAX_EXTENDS_DEPTH = 16
+MAX_SPEC_BYTES = 1 << 20  # 1 MiB per spec file
+SPEC_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}")  # a spec's name: it reaches file and run-dir names
 REPLACED_WHOLE = ("base_quat",)  # mappings a child replaces instead of merging (one convention key)
 
 
@@ -50,15 +59,41 @@ def load_text(text: str, path: str = "<string>") -> Spec:
 
 
 def _read(path: str, where: str, context: str) -> str:
-    try:
-        with open(path, encoding="utf-8") as fh:
-            return fh.read()
+    """The text of the spec file ``path``: a regular file of at most MAX_SPEC_BYTES, UTF-8; else a SpecError."""
+    try:  # O_NONBLOCK: opening a FIFO must not wait for a writer
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
         raise SpecError(where, context, f"file not found: {path}") from None
     except IsADirectoryError:
         raise SpecError(where, context, f"is a directory, not a spec file: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpecError(where, context, f"cannot read {path}: {exc}") from None
+    except OSError as exc:
+        raise SpecError(where, context, f"cannot read {path}: {exc.strerror}") from None
+    try:
+        info = os.fstat(fd)
+        if stat.S_ISDIR(info.st_mode):
+            raise SpecError(where, context, f"is a directory, not a spec file: {path}")
+        if not stat.S_ISREG(info.st_mode):
+            raise SpecError(where, context, f"not a regular file (a device, FIFO or socket): {path}")
+        if info.st_size > MAX_SPEC_BYTES:
+            raise SpecError(where, context, f"{path} is {info.st_size} bytes; a spec file may have at most "
+                            f"{MAX_SPEC_BYTES} (1 MiB)")
+        chunks, size = [], 0
+        while size <= MAX_SPEC_BYTES:  # bounded even if the file grows while we read it
+            chunk = os.read(fd, MAX_SPEC_BYTES + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as exc:
+        raise SpecError(where, context, f"cannot read {path}: {exc.strerror}") from None
+    finally:
+        os.close(fd)
+    if size > MAX_SPEC_BYTES:
+        raise SpecError(where, context, f"{path} is larger than {MAX_SPEC_BYTES} bytes (1 MiB), the limit of a spec")
+    try:
+        return b"".join(chunks).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SpecError(where, context, f"{path} is not UTF-8 text (byte {exc.start})") from None
 
 
 def _load_tree(path: str, chain: tuple[str, ...], where: str = "", context: str = "spec") -> PMap:
@@ -76,6 +111,9 @@ def _tree_from_text(text: str, path: str, chain: tuple[str, ...]) -> PMap:
     parent_rel = tree["extends"]
     if not isinstance(parent_rel, str) or not parent_rel:
         raise SpecError(tree.at("extends"), "extends", "expected the path of the parent spec")
+    if not parent_rel.endswith((".yaml", ".yml")):
+        raise SpecError(tree.at("extends"), "extends", f"the parent must be a .yaml or .yml spec file, got "
+                        f"'{excerpt(parent_rel)}'")
     parent = os.path.normpath(os.path.join(os.path.dirname(path), parent_rel))
     key = os.path.abspath(parent)
     if key in chain or key == os.path.abspath(path):
@@ -109,6 +147,10 @@ def _merge(base: PMap, over: PMap) -> PMap:
     return out
 
 
+def _quoted(value) -> str:
+    return f"'{excerpt(value)}'" if isinstance(value, str) else excerpt(repr(value))
+
+
 def _section(tree: PMap, key: str) -> PMap:
     value = tree.get(key)
     if value is None:
@@ -121,14 +163,19 @@ def _section(tree: PMap, key: str) -> PMap:
 def build_spec(tree: PMap, path: str) -> Spec:
     """Check a positioned YAML tree (``extends`` already merged) and build the :class:`Spec`."""
     notes: list[str] = []
-    name = tree.get("name", os.path.splitext(os.path.basename(path))[0])
-    if not isinstance(name, str) or not name.strip():
-        raise SpecError(tree.at("name"), "name", "expected a non-empty string")
+    if "name" in tree:
+        name = tree["name"]
+        if not isinstance(name, str) or not SPEC_NAME.fullmatch(name):
+            raise SpecError(tree.at("name"), "name", "a spec name is 1-64 letters, digits and _ . + - "
+                            f"(starting with a letter or digit), got {_quoted(name)}")
+    else:  # the file name, reduced to the same characters
+        stem = os.path.splitext(os.path.basename(path))[0]
+        name = re.sub(r"[^A-Za-z0-9_.+-]", "_", stem)[:64].lstrip("_.+-") or "spec"
     if "description" in tree and not isinstance(tree["description"], str):
         raise SpecError(tree.at("description"), "description", "expected text")
     robot = tree.get("robot", "a1")
     if robot not in ROBOTS:
-        raise SpecError(tree.at("robot"), "robot", f"unknown robot '{robot}'; supported: {', '.join(ROBOTS)}")
+        raise SpecError(tree.at("robot"), "robot", f"unknown robot {_quoted(robot)}; supported: {', '.join(ROBOTS)}")
     control = build_control(_section(tree, "control")) if "control" in tree else Control()
     if "init" not in tree:
         raise SpecError(tree.where, "spec", "missing 'init' (the initial pose: base_quat, joints)")

@@ -18,7 +18,7 @@ import inspect
 
 from rewardspec import state as schema
 from rewardspec.dsl.errors import SpecError, did_you_mean
-from rewardspec.dsl.ir import Bin, Call, CommandRef, Const, Dt, FieldRef, Node, ParamRef, Swizzle, Unary, render
+from rewardspec.dsl.ir import Bin, Call, CommandRef, Const, Dt, FieldRef, Node, ParamRef, Swizzle, Unary, depth, render
 from rewardspec.dsl.ir import Index as _Index
 
 _SWIZZLE_LETTERS = set("wxyz")
@@ -184,6 +184,10 @@ def _tree(x, where: str):
     from rewardspec.dsl.yamlpos import PList, PMap
 
     if isinstance(x, Expr):
+        from rewardspec.dsl.check import MAX_DEPTH
+
+        if depth(x.node) > MAX_DEPTH:  # render() recurses: refuse what the checker would refuse anyway
+            raise SpecError(where, "spec", f"expression nested more than {MAX_DEPTH} levels deep; split it into terms")
         return render(x.node)
     if isinstance(x, dict):
         out = PMap()

@@ -13,7 +13,7 @@ import dataclasses
 import math
 
 from rewardspec import state as schema
-from rewardspec.dsl.errors import SpecError, did_you_mean
+from rewardspec.dsl.errors import SpecError, did_you_mean, excerpt
 from rewardspec.dsl.yamlpos import PList, PMap
 from rewardspec.spec import Command, Control, Init, Randomization, Terrain
 
@@ -35,7 +35,7 @@ def check_keys(m: PMap, allowed, context: str):
     for key in m:
         if key not in allowed:
             hint = did_you_mean(key, allowed) or f" (allowed: {', '.join(allowed)})"
-            raise SpecError(m.key_where[key], context, f"unknown key '{key}'{hint}")
+            raise SpecError(m.key_where[key], context, f"unknown key '{excerpt(key)}'{hint}")
 
 
 def number(m: PMap, key: str, context: str, *, positive=False, nonneg=False, integer=False) -> float:
@@ -78,9 +78,9 @@ def _kind(v) -> str:
     if isinstance(v, bool):
         return f"a boolean ({v})"
     if isinstance(v, str):
-        return f"a string '{v}'"
+        return f"a string '{excerpt(v, 30)}'"
     if isinstance(v, (int, float)):
-        return f"a number ({v})"
+        return f"a number ({excerpt(v, 30)})"
     if isinstance(v, list):
         return f"a list of {len(v)}"
     if isinstance(v, dict):
@@ -120,7 +120,7 @@ def build_terrain(m: PMap) -> Terrain:
     kind = m.get("type", "plane")
     if kind not in TERRAIN_TYPES:
         raise SpecError(m.at("type"), "terrain.type",
-                        f"unknown terrain '{kind}'{did_you_mean(str(kind), TERRAIN_TYPES)} "
+                        f"unknown terrain '{excerpt(kind)}'{did_you_mean(str(kind), TERRAIN_TYPES)} "
                         f"(choose {', '.join(TERRAIN_TYPES)})")
     rest = PMap({k: v for k, v in m.items() if k != "type"})
     rest.key_where, rest.val_where = m.key_where, m.val_where  # positions of the remaining keys
@@ -158,14 +158,21 @@ def build_commands(m: PMap) -> dict[str, Command]:
     return out
 
 
+MAX_NAME = 64
+
+
 def check_name(name: str, where: str, context: str):
-    """Term, command and param names must be plain identifiers (they become Python names)."""
+    """Term, command, param and observation names must be plain ASCII identifiers of at most 64 characters."""
     import keyword
 
-    if not name.isidentifier() or keyword.iskeyword(name) or not name.isascii():
-        raise SpecError(where, context, f"'{name}' is not a valid name (letters, digits and _, not a keyword)")
+    if not name.isascii() or not name.isidentifier() or keyword.iskeyword(name):
+        raise SpecError(where, context, f"'{excerpt(name)}' is not a valid name (ASCII letters, digits and _, "
+                        "not a keyword)")
     if name.startswith("_"):
         raise SpecError(where, context, f"'{name}': names may not start with '_'")
+    if len(name) > MAX_NAME:
+        raise SpecError(where, context, f"'{excerpt(name)}' is {len(name)} characters long; names have at most "
+                        f"{MAX_NAME}")
 
 
 def build_init(m: PMap, notes: list[str]) -> Init:
@@ -222,7 +229,7 @@ def _joints(j: PMap, notes: list[str]) -> dict[str, float]:
     for name in j:
         if name not in schema.JOINT_NAMES:
             raise SpecError(j.key_where[name], "init.joints",
-                            f"unknown joint '{name}'{did_you_mean(name, schema.JOINT_NAMES)}")
+                            f"unknown joint '{excerpt(name)}'{did_you_mean(name, schema.JOINT_NAMES)}")
         out[name] = number(j, name, "init.joints")
         lo, hi = A1_JOINT_LIMITS[name.split("_")[1]]
         if not lo <= out[name] <= hi:

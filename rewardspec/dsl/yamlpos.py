@@ -5,13 +5,29 @@ Mappings load as :class:`PMap` (a ``dict``) and sequences as :class:`PList` (a
 their items, so the checker can point at the exact spot of a problem, also in
 a parent file reached through ``extends``.  Only plain YAML data (safe_load
 semantics) is accepted; duplicate keys are an error.
+
+Numbers follow YAML 1.2: every float spelling is a float (``-2e-4``, ``1E3``,
+``.5``), where PyYAML's YAML 1.1 rules would read ``-2e-4`` as a string.  This
+is the one place that decides what a number is.  Integers longer than
+:data:`MAX_INT_DIGITS` digits are an error, not a multi-second conversion.
 """
 
 from __future__ import annotations
 
+import re
+
 import yaml
 
-from rewardspec.dsl.errors import SpecError
+from rewardspec.dsl.errors import SpecError, excerpt
+
+FLOAT_TAG = "tag:yaml.org,2002:float"
+INT_TAG = "tag:yaml.org,2002:int"
+FLOAT_RE = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*\.[0-9_]*|\.[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)?
+    |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""", re.X)
+MAX_INT_DIGITS = 40
+MAX_POSITIONED_CHARS = 10_000  # multi-line strings longer than this are located at their start only
 
 
 class PMap(dict):
@@ -67,7 +83,8 @@ def _scalar_start(path: str, node) -> tuple[str, bool]:
 def _char_positions(path: str, node) -> tuple[str, ...] | None:
     """File position of each character of a multi-line string scalar, by aligning it with the raw text."""
     start, end = node.start_mark, node.end_mark
-    if not isinstance(node.value, str) or start.line == end.line or start.buffer is None:
+    if (not isinstance(node.value, str) or start.line == end.line or start.buffer is None
+            or len(node.value) > MAX_POSITIONED_CHARS):
         return None
     raw = start.buffer[start.pointer:end.pointer]
     out, ri = [], 0
@@ -96,7 +113,7 @@ def _make_loader(path: str):
             key = loader.construct_object(key_node, deep=True)
             kw = _pos(path, key_node.start_mark)
             if not isinstance(key, str):
-                raise SpecError(kw, "yaml", f"mapping keys must be names, got {key!r}")
+                raise SpecError(kw, "yaml", f"mapping keys must be names, got {excerpt(repr(key))}")
             if key in out:
                 raise SpecError(kw, "yaml", f"duplicate key '{key}' (first at {out.key_where[key]})")
             out[key] = loader.construct_object(value_node, deep=True)
@@ -113,8 +130,20 @@ def _make_loader(path: str):
         out.item_where = [_scalar_start(path, child)[0] for child in node.value]
         return out
 
+    def construct_int(loader, node):
+        if sum(c.isdigit() for c in str(node.value)) > MAX_INT_DIGITS:
+            raise SpecError(_pos(path, node.start_mark), "yaml", f"number with more than {MAX_INT_DIGITS} digits")
+        return yaml.SafeLoader.construct_yaml_int(loader, node)
+
     _Loader.add_constructor("tag:yaml.org,2002:map", construct_map)
     _Loader.add_constructor("tag:yaml.org,2002:seq", construct_seq)
+    _Loader.add_constructor(INT_TAG, construct_int)
+    # YAML 1.2 floats: drop the 1.1 float resolver (it needs a dot), add ours after the int resolver
+    _Loader.yaml_implicit_resolvers = {
+        first: [(tag, rx) for tag, rx in resolvers if tag != FLOAT_TAG]
+        for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+    }
+    _Loader.add_implicit_resolver(FLOAT_TAG, FLOAT_RE, list("-+0123456789."))
     return _Loader
 
 
@@ -131,3 +160,5 @@ def load_yaml(text: str, path: str):
         raise SpecError(where, "yaml", problem) from None
     except yaml.YAMLError as exc:
         raise SpecError(path, "yaml", " ".join(str(exc).split())) from None
+    except (RecursionError, MemoryError):
+        raise SpecError(path, "yaml", "the YAML is nested too deeply") from None
