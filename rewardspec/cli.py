@@ -1,7 +1,8 @@
 """The ``rewardspec`` console script: ``compile``, ``check``, ``schema`` and ``consistency``.
 
 Every problem with a spec is printed as one line ``file:line:col: term: message``
-on stderr with exit status 1 (2 for bad command-line usage); never a traceback
+(``check`` prints every problem of each file, ``compile`` the first) on stderr
+with exit status 1 (2 for bad command-line usage); never a traceback
 (set ``REWARDSPEC_DEBUG=1`` to see one).
 """
 
@@ -74,7 +75,8 @@ def _check(paths) -> int:
         try:
             spec = load(path)
         except SpecError as exc:
-            print(f"error: {exc}", file=sys.stderr)
+            for line in exc.lines():  # every error of the file, one line each
+                print(f"error: {line}", file=sys.stderr)
             bad += 1
             continue
         print(f"ok  {path}: {len(spec.rewards)} rewards, {len(spec.terminations)} terminations, "

@@ -2,8 +2,8 @@
 
 ``rewardspec.load(path)`` returns a :class:`Spec` whose sections are these
 dataclasses.  Backends read ``control``, ``init``, ``terrain`` and
-``randomization``; the trainer reads ``commands`` and the compiled reward and
-termination functions.  All values are plain Python numbers/tuples (no arrays),
+``randomization``; the trainer reads ``commands`` and the compiled reward,
+termination, observation and metric functions.  All values are plain Python numbers/tuples (no arrays),
 so a Spec is cheap to copy, hash and print.
 """
 
@@ -87,15 +87,67 @@ class Randomization:
     push_vel: float = 0.0  # m/s, max horizontal velocity kick
 
 
+Param = float | tuple[float, ...]
+"""A param: a number, or a tuple of 3 (per axis x, y, z), 4 (per leg) or 12 (per joint, canonical order) numbers."""
+
+
 @dataclass(frozen=True)
 class Term:
-    """A reward or termination term as written: expression source, scale, params, location."""
+    """A reward, termination or metric term as written: expression source, scale, params, location."""
 
     name: str
     expr: str
     scale: float = 1.0
-    params: dict[str, float] = field(default_factory=dict)
+    params: dict[str, Param] = field(default_factory=dict)
     where: str = ""  # "file:line:col" of the term, for messages
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One entry of the policy observation: ``expr`` flattened per env, times ``scale``.
+
+    ``noise`` is the amplitude of the uniform noise the trainer may add, in
+    the units of ``expr`` (before ``scale``), as legged_gym's ``noise_scales``.
+    """
+
+    name: str
+    expr: str
+    scale: float = 1.0
+    noise: float = 0.0
+    where: str = ""
+
+
+def default_observations(commands) -> tuple[Observation, ...]:
+    """legged_gym's policy observation, used when a spec has no ``observations:`` section.
+
+    projected_gravity, base_ang_vel * 0.25, every command (spec order),
+    dof_pos - default_dof_pos, dof_vel * 0.05, actions; noise amplitudes 0.05,
+    0.2, 0, 0.01, 1.5, 0 (``noise_scales`` of legged_gym's LeggedRobotCfg).
+    """
+    return (
+        Observation("projected_gravity", "projected_gravity", 1.0, 0.05),
+        Observation("base_ang_vel", "base_ang_vel", 0.25, 0.2),
+        *(Observation(f"command_{name}", f"commands.{name}", 1.0, 0.0) for name in commands),
+        Observation("dof_pos", "dof_pos - default_dof_pos", 1.0, 0.01),
+        Observation("dof_vel", "dof_vel", 0.05, 1.5),
+        Observation("actions", "actions", 1.0, 0.0),
+    )
+
+
+METRICS = ("forward_speed", "tracking")
+"""The metrics a spec may declare: the speed ``rma eval`` reports, and the command it is held against."""
+
+
+def default_metrics(commands) -> dict[str, str]:
+    """Metric expressions used when a spec does not declare them.
+
+    ``forward_speed`` is ``base_lin_vel.x`` (body x, forward on four legs);
+    ``tracking`` is the spec's first command, and absent when it has none.
+    """
+    out = {"forward_speed": "base_lin_vel.x"}
+    if commands:
+        out["tracking"] = f"commands.{next(iter(commands))}"
+    return out
 
 
 @dataclass(frozen=True)
@@ -111,8 +163,10 @@ class Spec:
     terminations: dict[str, Term]
     terrain: Terrain
     randomization: Randomization
-    params: dict[str, float] = field(default_factory=dict)
+    params: dict[str, Param] = field(default_factory=dict)
     source: str = ""  # path of the file it was loaded from
     episode_s: float = 20.0  # episode length (s) before a time-out
     reward_clip_min: float | None = None  # total reward clipped below at this value, if set
     notes: tuple[str, ...] = ()  # located remarks of the checker (e.g. a normalised quaternion), not errors
+    observations: tuple[Observation, ...] = ()  # the policy observation, in order (the default when not declared)
+    metrics: dict[str, Term] = field(default_factory=dict)  # forward_speed, tracking (defaults filled in)

@@ -41,6 +41,11 @@ init:
 commands:
   vel: {range: [0.0, 0.5], resample_s: 10.0}   # m/s along body z (world-horizontal in this pose)
 
+# What rma eval reports: travel is along body z (the back points forward), held against vel.
+metrics:
+  forward_speed: base_lin_vel.z
+  tracking: commands.vel
+
 params:
   min_base_height: 0.25     # m: the trunk this low = fallen (the stance is ~0.5 m)
   min_uprightness: 0.5      # projected_gravity.x = cos(tilt from nose-down); 0.5 = 60 deg

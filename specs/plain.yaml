@@ -44,6 +44,12 @@ commands:
   # a spec that tracks its command.
   vel_z: {range: [0.0, 3.0], resample_s: 10.0}
 
+# What rma eval reports (stairs.yaml and plain_tracking.yaml inherit it): the speed of travel is
+# along body z in the nose-up stance, held against the vel_z command.
+metrics:
+  forward_speed: base_lin_vel.z
+  tracking: commands.vel_z
+
 params:
   min_base_height: 0.25        # m: trunk origin this low = down on the ground (bipedal stance ~0.5 m)
   min_uprightness: 0.5         # -projected_gravity.x = cos(tilt from upright); 0.5 = 60 deg

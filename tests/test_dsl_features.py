@@ -201,5 +201,5 @@ def test_generated_source_is_plain_python(feat):
     for c in (cj, ct):
         tree = ast.parse(c.source)
         names = [n.name for n in tree.body if isinstance(n, ast.FunctionDef)]
-        assert names[-2:] == ["reward", "terminations"] and "reward_elementwise" in names
+        assert names[-4:] == ["reward", "terminations", "observe", "metrics"] and "reward_elementwise" in names
         assert "import math" not in c.source and repr(math.exp(2.0)) in c.source  # exp(k) is folded when checked

@@ -3,7 +3,7 @@
 ``load(path)`` reads and checks a YAML spec (see ``docs/specs.md``);
 ``compile(spec, target)`` returns a :class:`Compiled`.  The Python twin of the
 YAML syntax lives here too: ``S`` (state fields, ``S.commands.NAME``,
-``S.dt``), ``P("name")`` (a param), the expression functions (``square``,
+``S.terminations.NAME``, ``S.dt``), ``P("name")`` (a param), ``pi``, the expression functions (``square``,
 ``clip``, ``sum``, ...; note that ``sum``/``min``/``max``/``abs``/``any``/``all``
 here build expressions, they are not Python's builtins) and ``spec(...)``.
 """
@@ -21,6 +21,7 @@ from rewardspec.dsl.pydsl import (
     all,
     any,
     clip,
+    cos,
     env_mean,
     exp,
     log,
@@ -29,7 +30,11 @@ from rewardspec.dsl.pydsl import (
     mean,
     min,
     minimum,
+    mod,
     norm,
+    pi,
+    sign,
+    sin,
     spec,
     sqrt,
     square,
@@ -43,7 +48,8 @@ from rewardspec.dsl.pydsl import (
 __all__ = [
     "load", "load_text", "compile", "Compiled", "SpecError",
     "S", "P", "Expr", "spec", "term", "termination",
-    "square", "abs", "exp", "log", "sqrt", "tanh", "clip", "minimum", "maximum", "where",
+    "square", "abs", "exp", "log", "sqrt", "tanh", "sin", "cos", "sign", "clip", "minimum", "maximum", "mod",
+    "where", "pi",
     "sum", "mean", "max", "min", "norm", "any", "all", "env_mean",
 ]
 

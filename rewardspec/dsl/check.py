@@ -31,18 +31,23 @@ from rewardspec.dsl.ir import (
     Node,
     ParamRef,
     Swizzle,
+    TermRef,
     Type,
     Unary,
+    depth,
     render,
 )
 
-ELEMENTWISE = ("square", "abs", "exp", "log", "sqrt", "tanh")
-BINARY_FNS = ("minimum", "maximum")
+ELEMENTWISE = ("square", "abs", "exp", "log", "sqrt", "tanh", "sin", "cos", "sign")
+BINARY_FNS = ("minimum", "maximum", "mod")  # mod(a, b): float modulo with the sign of b (jnp.mod, torch.remainder)
 REDUCTIONS = ("sum", "mean", "max", "min", "norm")
 BOOL_REDUCTIONS = ("any", "all")
 BATCH_FNS = ("env_mean",)  # over the env batch, broadcast back (legged_gym's torch.mean in Algorithm 4)
 FUNCTIONS = (*ELEMENTWISE, "clip", *BINARY_FNS, "where", *REDUCTIONS, *BOOL_REDUCTIONS, *BATCH_FNS)
-RESERVED = ("dt", "commands", "True", "False", *FUNCTIONS)
+CONSTANTS = {"pi": math.pi}
+RESERVED = ("dt", "commands", "terminations", "True", "False", *CONSTANTS, *FUNCTIONS)
+VECTOR_KINDS = {3: ("xyz", ("x", "y", "z")), 4: ("leg", schema.LEG_NAMES), 12: ("joint", schema.JOINT_NAMES)}
+"""What a vector param of each length lines up with: per axis, per leg, per joint."""
 MAX_EXPR_CHARS = 10_000  # characters of one expression
 MAX_DEPTH = 64  # nesting levels of one expression (a + b + c ... counts one level per operator)
 MAX_DIGITS = 40  # digits of one number literal
@@ -77,11 +82,17 @@ _REJECTED = {
 
 @dataclass
 class Scope:
-    """What names mean in one term: its params (term params over spec params), commands and dt."""
+    """What names mean in one expression: params (term params over spec params), commands, dt, terminations.
 
-    params: dict[str, float] = field(default_factory=dict)
+    A param is a float or a tuple of 3, 4 or 12 floats (see VECTOR_KINDS).
+    ``terminations`` maps the names usable as ``terminations.NAME`` to their
+    checked IR; None where that is not allowed (inside terminations).
+    """
+
+    params: dict[str, float | tuple[float, ...]] = field(default_factory=dict)
     commands: tuple[str, ...] = ()
     dt: float = 0.02
+    terminations: dict[str, Node] | None = None
 
 
 def parse(text: str, scope: Scope, where: str = "", context: str = "", exact: bool = True,
@@ -141,7 +152,10 @@ class _Checker:
             if name is not None:
                 col = node.col_offset if isinstance(node, ast.Name) else node.end_col_offset - len(name)
                 self._no_dunder(name, col)
-        return self.visit(tree.body)
+        node = self.visit(tree.body)
+        if depth(node) > 2 * MAX_DEPTH:  # with the terminations it reads inlined
+            self.fail(None, f"expression nested more than {2 * MAX_DEPTH} levels deep with the terminations it reads")
+        return node
 
     def _no_deep_nesting(self, root: ast.AST):
         """Reject expressions nested deeper than MAX_DEPTH before anything recursive looks at them."""
@@ -189,15 +203,23 @@ class _Checker:
         name = n.id
         self._no_dunder(name, n.col_offset)
         if name in self.scope.params:
-            value = float(self.scope.params[name])
-            return ParamRef(name, value, col=n.col_offset, t=Type(const=True, value=value))
+            value = self.scope.params[name]
+            if isinstance(value, tuple):
+                kind, labels = VECTOR_KINDS[len(value)]
+                t = Type(shape=(len(value),), kind=kind, labels=labels, const=True, value=value)
+                return ParamRef(name, value, col=n.col_offset, t=t)
+            return ParamRef(name, float(value), col=n.col_offset, t=Type(const=True, value=float(value)))
         if name in schema.FIELDS:
             f = schema.FIELDS[name]
             return FieldRef(name, col=n.col_offset, t=_field_type(f))
         if name == "dt":
             return Dt(self.scope.dt, col=n.col_offset, t=Type(const=True, value=float(self.scope.dt)))
+        if name in CONSTANTS:
+            return Const(CONSTANTS[name], col=n.col_offset, t=Type(const=True, value=CONSTANTS[name]))
         if name == "commands":
             self.fail(n.col_offset, "'commands' needs a command name, e.g. commands.vel_z")
+        if name == "terminations":
+            self.fail(n.col_offset, "'terminations' needs a termination name, e.g. terminations.fallen")
         if name in FUNCTIONS:
             self.fail(n.col_offset, f"'{name}' is a function; call it: {name}(...)")
         if name in SELECTORS:
@@ -214,6 +236,17 @@ class _Checker:
                 self.fail(n.col_offset, f"unknown command '{excerpt(n.attr)}'{did_you_mean(n.attr, cmds)} "
                           f"(commands: {declared})")
             return CommandRef(n.attr, col=n.col_offset, t=Type())
+        if isinstance(n.value, ast.Name) and n.value.id == "terminations":
+            terms = self.scope.terminations
+            if terms is None:
+                self.fail(n.col_offset, "terminations.NAME can be used in rewards, observations and metrics, "
+                          "not in terminations")
+            if n.attr not in terms:
+                declared = ", ".join(terms) if terms else "none declared"
+                self.fail(n.col_offset, f"unknown termination '{excerpt(n.attr)}'{did_you_mean(n.attr, terms)} "
+                          f"(terminations: {declared})")
+            node = terms[n.attr]
+            return TermRef(n.attr, node, col=n.col_offset, t=node.t)
         base = self.visit(n.value)
         return self._swizzle(base, n.attr, n.end_col_offset - len(n.attr))
 
@@ -249,7 +282,7 @@ class _Checker:
             self.fail(n.col_offset, f"operator '{_OP_TEXT.get(type(n.op), '?')}' is not supported"
                       + (" (use 'and'/'or'/'not' for booleans)" if isinstance(n.op, (ast.BitAnd, ast.BitOr)) else ""))
         a, b = self.visit(n.left), self.visit(n.right)
-        if op == "/" and b.t.const and 0.0 in (b.t.value if isinstance(b.t.value, tuple) else (b.t.value,)):
+        if op == "/" and b.t.const and 0.0 in _values(b):
             self.fail(n.right.col_offset, "division by zero")
         t = self._broadcast(n.col_offset, op, a, b)
         return Bin(op, a, b, col=n.col_offset, t=replace(t, dtype="float"))
@@ -349,7 +382,8 @@ class _Checker:
             self.fail(col, f"bad swizzle '.{comps}' on {t.describe()} with components '{avail}'")
         positions = tuple(labels.index(c) for c in comps)
         shape = () if len(comps) == 1 else (len(comps),)
-        nt = Type(shape=shape, kind=t.kind if shape else None, labels=tuple(comps) if shape else None)
+        nt = Type(shape=shape, kind=t.kind if shape else None, labels=tuple(comps) if shape else None,
+                  const=t.const)
         return Swizzle(base, comps, col=col, t=nt, positions=positions)
 
     def _index(self, base: Node, sel: str, col: int) -> Node:
@@ -382,7 +416,7 @@ class _Checker:
             self.fail(col, f"[{sel}]: {', '.join(missing)} not in this vector (it holds {', '.join(labels)})")
         positions = tuple(labels.index(nm) for nm in names)
         shape = () if len(names) == 1 else (len(names),)
-        nt = Type(shape=shape, kind=t.kind if shape else None, labels=names if shape else None)
+        nt = Type(shape=shape, kind=t.kind if shape else None, labels=names if shape else None, const=t.const)
         return Index(base, sel, col=col, t=nt, positions=positions)
 
     def _call(self, fn: str, args: tuple[Node, ...], n: ast.Call) -> Node:
@@ -411,16 +445,23 @@ class _Checker:
             t = self._broadcast(col, fn, c, a, b)
             dtype = "bool" if a.t.dtype == b.t.dtype == "bool" else "float"
             return Call(fn, args, col=col, t=replace(t, dtype=dtype))
+        if fn == "mod" and args[1].t.const and 0.0 in _values(args[1]):
+            self.fail(args[1].col, "mod() by zero")
         if fn == "clip":
             _, lo, hi = args
-            if isinstance(lo, (Const, ParamRef)) and isinstance(hi, (Const, ParamRef)) and _value(lo) > _value(hi):
-                self.fail(col, f"clip() bounds are reversed: lo {_value(lo)} > hi {_value(hi)}")
+            if lo.t.const and hi.t.const and not lo.t.shape and not hi.t.shape and lo.t.value > hi.t.value:
+                self.fail(col, f"clip() bounds are reversed: lo {lo.t.value} > hi {hi.t.value}")
         t = self._broadcast(col, fn, *args)
         return Call(fn, args, col=col, t=replace(t, dtype="float"))
 
 
 def _value(x: Node) -> float:
     return float(x.value)
+
+
+def _values(x: Node) -> tuple:
+    """The folded value of a constant node as a tuple (one item for a scalar)."""
+    return x.t.value if isinstance(x.t.value, tuple) else (x.t.value,)
 
 
 def _field_type(f: schema.Field) -> Type:

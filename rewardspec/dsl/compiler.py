@@ -8,11 +8,14 @@ it eagerly, batched, on the device of the input tensors, without per-term
 Python calls.  No spec text reaches the source except as checked identifiers
 and finite number literals (see :mod:`rewardspec.dsl.codegen`).  Terms with scale 0 are checked but not computed
 (as in legged_gym); they stay available through ``Compiled.term_functions``.
+``observe`` and ``metrics`` are generated the same way from the spec's
+``observations`` and ``metrics`` sections.
 """
 
 from __future__ import annotations
 
 import linecache
+from dataclasses import replace
 
 from rewardspec.dsl.check import Scope, parse
 from rewardspec.dsl.codegen import (
@@ -22,6 +25,7 @@ from rewardspec.dsl.codegen import (
     PRECEDENCE,
     REF_FIELD,
     TARGETS,
+    ExprGen,
     comment,
     describe,
     fit,
@@ -42,28 +46,45 @@ class Compiled:
     ``(N,)`` contribution of every reward term with a non-zero scale, ``total``
     their sum (clipped below at ``spec.reward_clip_min`` if set).
     ``terminations(state, commands) -> (done, terms)``: bool ``(N,)``.
-    ``fields``: state fields read; ``commands``: command names; ``source``: the
-    generated Python; ``term_functions``: ``{name: fn}`` of the unscaled terms
-    (rewards and terminations, also zero-scale ones).  Extra state keys are ignored.
+    ``observe(state, commands) -> (N, D)``: the policy observation, laid out as
+    ``observation_layout`` (``(name, size, scale, noise)`` per entry);
+    ``observation_noise`` is the ``(D,)`` tuple of uniform noise amplitudes, already
+    multiplied by each entry's scale.  ``metrics(state, commands)``:
+    ``{"forward_speed": (N,), "tracking": (N,)}`` (``tracking`` only when the
+    spec has one).  ``fields``: state fields read by reward and terminations
+    (``observation_fields``, ``metric_fields`` for the others); ``commands``:
+    command names; ``source``: the generated Python; ``term_functions``:
+    ``{name: fn}`` of the unscaled terms (rewards and terminations, also
+    zero-scale ones).  Extra state keys are ignored.
     """
 
-    def __init__(self, spec: Spec, target: str, source: str, namespace: dict, fields: frozenset, ir: dict):
+    def __init__(self, spec: Spec, target: str, source: str, namespace: dict, fields: dict[str, frozenset],
+                 ir: dict):
         self.spec = spec
         self.target = target
         self.source = source
-        self.fields = fields
+        self.fields = fields["reward"]
+        self.observation_fields = fields["observe"]
+        self.metric_fields = fields["metrics"]
         self.commands = tuple(spec.commands)
         self.ir = ir
         self._reward = namespace["reward"]
         self._terminations = namespace["terminations"]
+        self._observe = namespace["observe"]
+        self._metrics = namespace["metrics"]
         self.term_functions = {
             **{n: namespace[f"reward_{n}"] for n in spec.rewards},
             **{n: namespace[f"termination_{n}"] for n in spec.terminations},
         }
+        self.observation_layout = tuple(
+            (o.name, _size(ir["observations"][o.name]), o.scale, o.noise) for o in spec.observations)
+        self.observation_size = sum(size for _, size, _, _ in self.observation_layout)
+        self.observation_noise = tuple(
+            noise * scale for _, size, scale, noise in self.observation_layout for _ in range(size))
 
-    def _check_inputs(self, state, commands):
-        if not self.fields <= state.keys():
-            missing = ", ".join(sorted(self.fields - state.keys()))
+    def _check_inputs(self, state, commands, fields):
+        if not fields <= state.keys():
+            missing = ", ".join(sorted(fields - state.keys()))
             raise KeyError(f"spec '{self.spec.name}': state lacks field(s) {missing}")
         if self.commands and not set(self.commands) <= commands.keys():
             missing = ", ".join(sorted(set(self.commands) - commands.keys()))
@@ -72,26 +93,54 @@ class Compiled:
     def reward(self, state, commands=None):
         """``(total, terms)``: per-env total reward and the dict of scaled terms, each ``(N,)``."""
         commands = {} if commands is None else commands
-        self._check_inputs(state, commands)
+        self._check_inputs(state, commands, self.fields)
         return self._reward(state, commands)
 
     def terminations(self, state, commands=None):
         """``(done, terms)``: per-env bool ``done`` (OR of the terms) and the dict of bool terms."""
         commands = {} if commands is None else commands
-        self._check_inputs(state, commands)
+        self._check_inputs(state, commands, self.fields)
         return self._terminations(state, commands)
+
+    def observe(self, state, commands=None):
+        """The policy observation, float ``(N, observation_size)``, entries in ``observation_layout`` order."""
+        commands = {} if commands is None else commands
+        self._check_inputs(state, commands, self.observation_fields)
+        return self._observe(state, commands)
+
+    def metrics(self, state, commands=None):
+        """``{"forward_speed": (N,), "tracking": (N,)}``: what ``rma eval`` reports (``tracking`` may be absent)."""
+        commands = {} if commands is None else commands
+        self._check_inputs(state, commands, self.metric_fields)
+        return self._metrics(state, commands)
 
     def __repr__(self):
         return f"Compiled(spec={self.spec.name!r}, target={self.target!r}, terms={list(self.term_functions)})"
 
 
+def _size(node: Node) -> int:
+    return node.t.shape[0] if node.t.shape else 1
+
+
 def term_ir(spec: Spec) -> dict[str, dict[str, Node]]:
-    """Typed IR of every term: ``{"rewards": {name: node}, "terminations": {...}}`` (re-checked)."""
-    out: dict[str, dict[str, Node]] = {"rewards": {}, "terminations": {}}
-    for section in out:
-        for name, term in getattr(spec, section).items():
-            scope = Scope(params={**spec.params, **term.params}, commands=tuple(spec.commands), dt=spec.control.dt)
-            out[section][name] = parse(term.expr, scope, term.where, name, exact=False)
+    """Typed IR of the spec (re-checked): ``{"rewards", "terminations", "observations", "metrics"}``, each by name.
+
+    Terminations are checked first, so that rewards, observations and
+    metrics can read them as ``terminations.NAME``.
+    """
+    base = Scope(params=dict(spec.params), commands=tuple(spec.commands), dt=spec.control.dt)
+    out: dict[str, dict[str, Node]] = {"terminations": {}, "rewards": {}, "observations": {}, "metrics": {}}
+    for name, term in spec.terminations.items():
+        scope = replace(base, params={**spec.params, **term.params})
+        out["terminations"][name] = parse(term.expr, scope, term.where, name, exact=False)
+    outer = replace(base, terminations=out["terminations"])
+    for name, term in spec.rewards.items():
+        scope = replace(outer, params={**spec.params, **term.params})
+        out["rewards"][name] = parse(term.expr, scope, term.where, name, exact=False)
+    for obs in spec.observations:
+        out["observations"][obs.name] = parse(obs.expr, outer, obs.where, f"observations.{obs.name}", exact=False)
+    for name, term in spec.metrics.items():
+        out["metrics"][name] = parse(term.expr, outer, term.where, f"metrics.{name}", exact=False)
     return out
 
 
@@ -116,25 +165,31 @@ def _check_names(spec: Spec):
             raise SpecError("", "compile", f"scale or clip {excerpt(value)!s} is not a finite number") from None
 
 
-def generate_source(spec: Spec, target: str) -> tuple[str, frozenset]:
-    """The generated module source of ``spec`` for ``target`` and the state fields it reads."""
+def generate_source(spec: Spec, target: str) -> tuple[str, dict[str, frozenset]]:
+    """The generated module source of ``spec`` for ``target``, and the state fields read by
+    ``reward``/``terminations``, ``observe`` and ``metrics`` (keys ``reward``, ``observe``, ``metrics``)."""
     if target not in TARGETS:
         raise SpecError("", "compile", f"unknown target '{excerpt(target)}'; choose one of {', '.join(TARGETS)}")
     _check_names(spec)
     ir = term_ir(spec)
-    fields: set[str] = set()
     blocks, needs = [], set()
     for section, prefix in (("rewards", "reward_"), ("terminations", "termination_")):
-        for name, node in ir[section].items():
-            code, used = term_function(prefix + name, name, node, target, boolean=section == "terminations")
+        for name in getattr(spec, section):  # spec order
+            code, used = term_function(prefix + name, name, ir[section][name], target,
+                                       boolean=section == "terminations")
             blocks.append(code)
             needs |= used
-            fields |= {n.name for n in walk(node) if isinstance(n, FieldRef)}
-    for code, used in (_reward_fn(spec, ir["rewards"], target), _terminations_fn(spec, ir["terminations"], target)):
+    fields = {}
+    reward_nodes = [*ir["rewards"].values(), *ir["terminations"].values()]
+    for key, (code, used), nodes in (
+            ("reward", _reward_fn(spec, ir["rewards"], target), reward_nodes),
+            ("terminations", _terminations_fn(spec, ir["terminations"], target), []),
+            ("observe", _observe_fn(spec, ir["observations"], target), list(ir["observations"].values())),
+            ("metrics", _metrics_fn(spec, ir["metrics"], target), list(ir["metrics"].values()))):
         blocks.append(code)
         needs |= used
-    if "ref" in needs or not spec.terminations or not spec.rewards:
-        fields.add(REF_FIELD)
+        if key != "terminations":  # reward() and terminations() share one field set
+            fields[key] = {n.name for node in nodes for n in walk(node) if isinstance(n, FieldRef)} | {REF_FIELD}
     how = {"jax": "so that jax.jit fuses the whole reward into one computation",
            "torch": "so that torch runs them batched, without a Python call per term"}[target]
     header = [
@@ -144,13 +199,15 @@ def generate_source(spec: Spec, target: str) -> tuple[str, frozenset]:
         "reward_*/termination_* return one term's unscaled per-env value, shape (N,) (Compiled.term_functions).",
         "reward() and terminations() write every term out in one function,",
         f"{how}.",
+        "observe() is the policy observation (N, D); metrics() is what rma eval reports.",
         '"""',
         "",
         IMPORTS[target],
         "",
     ]
     helpers = [HELPERS[target] for h in sorted(needs) if h == "env_mean"]
-    return "\n".join(header) + "\n\n" + "\n\n\n".join(helpers + blocks) + "\n", frozenset(fields)
+    return ("\n".join(header) + "\n\n" + "\n\n\n".join(helpers + blocks) + "\n",
+            {k: frozenset(v) for k, v in fields.items()})
 
 
 def _reward_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str, set[str]]:
@@ -201,6 +258,45 @@ def _terminations_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str,
         lines.append(f"    done = terms[{name_literal(names[0])}]")
         lines += [f"    done = xp.logical_or(done, terms[{name_literal(n)}])" for n in names[1:]]
     lines.append("    return done, terms")
+    return "\n".join(lines), needs
+
+
+def _observe_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str, set[str]]:
+    """``observe()``: every observation entry flattened to ``(N, size)``, scaled, concatenated in order."""
+    gen = ExprGen(target)
+    lines = ["def observe(state, commands):",
+             '    """Policy observation (N, D): every entry flattened per env and scaled, in layout order."""',
+             f"    return xp.{'concatenate' if target == 'jax' else 'cat'}(["]
+    for obs in spec.observations:
+        node = ir[obs.name]
+        if node.t.const:  # spread over the env batch
+            value = gen._float(node)[0]
+            code = (f'xp.zeros_like(state["{REF_FIELD}"])[..., None] + {value}' if node.t.shape
+                    else f'xp.full_like(state["{REF_FIELD}"], {value})[..., None]')
+            prec = PRECEDENCE["+"]
+        else:
+            code, prec = gen._float(node)
+            if not node.t.shape:
+                code, prec = f"{gen._wrap((code, prec), PRECEDENCE['atom'])}[..., None]", PRECEDENCE["atom"]
+        if obs.scale != 1.0:
+            code = f"{gen._wrap((code, prec), PRECEDENCE['*'])} * {float_literal(obs.scale)}"
+        lines += comment("        ", describe(obs.name, node) + f"  [scale {obs.scale:g}, noise {obs.noise:g}]")
+        lines += fit("        ", code, ",", indent="        ")
+    lines.append(f"    ], {'axis' if target == 'jax' else 'dim'}=-1)")
+    return "\n".join(lines), gen.needs | {"ref"}
+
+
+def _metrics_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str, set[str]]:
+    """``metrics()``: forward_speed and tracking (those the spec has), each float ``(N,)``."""
+    needs: set[str] = set()
+    lines = ["def metrics(state, commands):", '    """What rma eval reports: forward_speed and tracking, each (N,)."""',
+             "    return {"]
+    for name, node in ir.items():
+        code, _, used = term_value(node, target, boolean=False)
+        needs |= used
+        lines += comment("        ", describe(name, node))
+        lines += fit(f"        {name_literal(name)}: ", code, ",", indent="        ")
+    lines.append("    }")
     return "\n".join(lines), needs
 
 

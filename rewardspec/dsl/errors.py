@@ -58,14 +58,43 @@ class SpecError(ValueError):
     @classmethod
     def collect(cls, errors: Sequence[SpecError]) -> SpecError:
         """One error standing for ``errors`` (in order): the first one's text, all of them in ``errors``."""
-        first = errors[0]
-        out = cls(first.where, first.context, first.message)
-        out.errors = tuple(e2 for e in errors for e2 in e.errors)
+        every = tuple(e2 for e in errors for e2 in e.errors)
+        first = every[0]
+        more = f" (and {len(every) - 1} more: rewardspec check lists them)" if len(every) > 1 else ""
+        out = cls(first.where, first.context, excerpt(first.message, MAX_MESSAGE - len(more)) + more)
+        out.errors = every
         return out
 
     def lines(self) -> list[str]:
         """Every error this one carries, one line each."""
         return [str(e) for e in self.errors]
+
+
+class Collector:
+    """Collects the errors of independent checks, so that ``rewardspec check`` can report all of them."""
+
+    def __init__(self):
+        self.found: list[SpecError] = []
+
+    def attempt(self, fn, default=None):
+        """``fn()``, or ``default`` after recording its SpecError(s)."""
+        try:
+            return fn()
+        except SpecError as exc:
+            self.found.extend(exc.errors)
+            return default
+
+    def raise_any(self):
+        """Raise every error found so far as one SpecError (sorted by file position), if there is any."""
+        if self.found:
+            raise SpecError.collect(sorted(self.found, key=_position))
+
+
+def _position(err: SpecError):
+    parts = err.where.rsplit(":", 2)
+    if len(parts) == 3 and parts[1].isdigit() and parts[2].isdigit():
+        return (parts[0], int(parts[1]), int(parts[2]))
+    return (err.where, 0, 0)
 
 
 def did_you_mean(name: str, options: Iterable[str]) -> str:

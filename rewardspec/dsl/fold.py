@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rewardspec.dsl.ir import Bin, Call, Const, Dt, Index, Node, ParamRef, Swizzle, Unary
+from rewardspec.dsl.ir import Bin, Call, Const, Dt, Index, Node, ParamRef, Swizzle, TermRef, Unary
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
@@ -70,6 +70,8 @@ def _float(node: Node) -> np.ndarray:
 def _compute(node: Node):
     if isinstance(node, (Const, ParamRef, Dt)):
         return node.value
+    if isinstance(node, TermRef):
+        return value_of(node.expr)
     if isinstance(node, (Swizzle, Index)):
         base = _arr(node.base)
         picked = base[list(node.positions)]

@@ -152,7 +152,7 @@ class TermRef(Node):
     """``terminations.NAME`` (in a reward, observation or metric): that termination's checked expression."""
 
     name: str
-    expr: Node
+    expr: Node | None = _meta()  # filled by the checker; the name alone identifies it within a spec
     col: int | None = _meta()
     t: Type | None = _meta()
 
@@ -236,7 +236,7 @@ def children(node: Node) -> tuple[Node, ...]:
         return (node.a, node.b)
     if isinstance(node, Call):
         return tuple(node.args)
-    if isinstance(node, TermRef):
+    if isinstance(node, TermRef) and node.expr is not None:
         return (node.expr,)
     return ()
 

@@ -18,10 +18,11 @@ from __future__ import annotations
 import os
 import re
 import stat
+from dataclasses import replace
 
 from rewardspec import state as schema
-from rewardspec.dsl.check import RESERVED, Scope, parse
-from rewardspec.dsl.errors import SpecError, did_you_mean, excerpt
+from rewardspec.dsl.check import RESERVED, VECTOR_KINDS, Scope, parse
+from rewardspec.dsl.errors import Collector, SpecError, did_you_mean, excerpt
 from rewardspec.dsl.ir import FieldRef, ParamRef, walk
 from rewardspec.dsl.sections import (
     ROBOTS,
@@ -33,13 +34,25 @@ from rewardspec.dsl.sections import (
     check_keys,
     check_name,
     expect_map,
+    item_as_map,
     number,
 )
-from rewardspec.dsl.yamlpos import PMap, load_yaml
-from rewardspec.spec import Control, Randomization, Spec, Term, Terrain
+from rewardspec.dsl.yamlpos import PList, PMap, load_yaml
+from rewardspec.spec import (
+    METRICS,
+    Control,
+    Observation,
+    Param,
+    Randomization,
+    Spec,
+    Term,
+    Terrain,
+    default_metrics,
+    default_observations,
+)
 
 SECTIONS = ("name", "description", "extends", "robot", "control", "init", "commands", "rewards", "terminations",
-            "terrain", "randomization", "params", "episode_s", "reward_clip_min")
+            "terrain", "randomization", "params", "episode_s", "reward_clip_min", "observations", "metrics")
 MAX_EXTENDS_DEPTH = 16
 MAX_SPEC_BYTES = 1 << 20  # 1 MiB per spec file
 SPEC_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}")  # a spec's name: it reaches file and run-dir names
@@ -161,97 +174,240 @@ def _section(tree: PMap, key: str) -> PMap:
 
 
 def build_spec(tree: PMap, path: str) -> Spec:
-    """Check a positioned YAML tree (``extends`` already merged) and build the :class:`Spec`."""
-    notes: list[str] = []
+    """Check a positioned YAML tree (``extends`` already merged) and build the :class:`Spec`.
+
+    Every independent part (section, command, param, term, observation,
+    metric) is checked even after another failed; all errors are raised
+    together as one :class:`SpecError` whose ``errors`` lists them.
+    """
+    errs, notes = Collector(), []
+    name = errs.attempt(lambda: _spec_name(tree, path), "spec")
+    if "description" in tree and not isinstance(tree["description"], str):
+        errs.attempt(lambda: _fail(tree.at("description"), "description", "expected text"))
+    robot = tree.get("robot", "a1")
+    if robot not in ROBOTS:
+        errs.attempt(lambda: _fail(tree.at("robot"), "robot",
+                                   f"unknown robot {_quoted(robot)}; supported: {', '.join(ROBOTS)}"))
+    scope_errors = len(errs.found)
+    control = errs.attempt(lambda: build_control(_section(tree, "control")), Control()) if "control" in tree \
+        else Control()
+    commands = errs.attempt(lambda: build_commands(_section(tree, "commands")), {})
+    params = errs.attempt(lambda: _params(_section(tree, "params"), "params"), {})
+    scope_ok = len(errs.found) == scope_errors  # terms are only checked against a sound scope
+    init = None
+    if "init" not in tree:
+        errs.attempt(lambda: _fail(tree.where, "spec", "missing 'init' (the initial pose: base_quat, joints)"))
+    else:
+        init = errs.attempt(lambda: build_init(expect_map(tree["init"], tree.at("init"), "init"), notes))
+    terrain = errs.attempt(lambda: build_terrain(_section(tree, "terrain")), Terrain()) if "terrain" in tree \
+        else Terrain()
+    rand = errs.attempt(lambda: build_randomization(_section(tree, "randomization")), Randomization()) \
+        if "randomization" in tree else Randomization()
+    episode_s = errs.attempt(lambda: number(tree, "episode_s", "spec", positive=True), 20.0) \
+        if "episode_s" in tree else 20.0
+    clip = None
+    if tree.get("reward_clip_min") is not None:
+        clip = errs.attempt(lambda: number(tree, "reward_clip_min", "spec"))
+    if not scope_ok:
+        errs.raise_any()
+    base = Scope(params=params, commands=tuple(commands), dt=control.dt)
+    terms, term_ir = _terms(_section(tree, "terminations"), "terminations", base, None, errs)
+    before = len(errs.found)
+    reward_tree = _section(tree, "rewards")
+    rewards, _ = _terms(reward_tree, "rewards", base, term_ir, errs)
+    for tname in terms:
+        if tname in reward_tree:
+            errs.attempt(lambda t=tname: _fail(reward_tree.key_where[t], t, f"'{t}' names both a reward and a "
+                                               "termination; give them different names"))
+    if not reward_tree and len(errs.found) == before:
+        errs.attempt(lambda: _fail(tree.at("rewards") if "rewards" in tree else tree.where, "rewards",
+                                   "a spec needs at least one reward term"))
+    outer = replace(base, terminations=term_ir)
+    observations = errs.attempt(lambda: _observations(tree, outer, errs), ())
+    metrics = errs.attempt(lambda: _metrics(tree, outer, errs), {})
+    errs.raise_any()
+    return Spec(name=name, robot=robot, control=control, init=init, commands=commands, rewards=rewards,
+                terminations=terms, terrain=terrain, randomization=rand, params=params, source=path,
+                episode_s=episode_s, reward_clip_min=clip, notes=tuple(notes), observations=observations,
+                metrics=metrics)
+
+
+def _fail(where: str, context: str, message: str):
+    raise SpecError(where, context, message)
+
+
+def _spec_name(tree: PMap, path: str) -> str:
     if "name" in tree:
         name = tree["name"]
         if not isinstance(name, str) or not SPEC_NAME.fullmatch(name):
             raise SpecError(tree.at("name"), "name", "a spec name is 1-64 letters, digits and _ . + - "
                             f"(starting with a letter or digit), got {_quoted(name)}")
-    else:  # the file name, reduced to the same characters
-        stem = os.path.splitext(os.path.basename(path))[0]
-        name = re.sub(r"[^A-Za-z0-9_.+-]", "_", stem)[:64].lstrip("_.+-") or "spec"
-    if "description" in tree and not isinstance(tree["description"], str):
-        raise SpecError(tree.at("description"), "description", "expected text")
-    robot = tree.get("robot", "a1")
-    if robot not in ROBOTS:
-        raise SpecError(tree.at("robot"), "robot", f"unknown robot {_quoted(robot)}; supported: {', '.join(ROBOTS)}")
-    control = build_control(_section(tree, "control")) if "control" in tree else Control()
-    if "init" not in tree:
-        raise SpecError(tree.where, "spec", "missing 'init' (the initial pose: base_quat, joints)")
-    init = build_init(expect_map(tree["init"], tree.at("init"), "init"), notes)
-    commands = build_commands(_section(tree, "commands"))
-    terrain = build_terrain(_section(tree, "terrain")) if "terrain" in tree else Terrain()
-    rand = build_randomization(_section(tree, "randomization")) if "randomization" in tree else Randomization()
-    params = _params(_section(tree, "params"), "params")
-    episode_s = number(tree, "episode_s", "spec", positive=True) if "episode_s" in tree else 20.0
-    clip = None
-    if tree.get("reward_clip_min") is not None:
-        clip = number(tree, "reward_clip_min", "spec")
-    rewards = _terms(_section(tree, "rewards"), "rewards", params, tuple(commands), control.dt)
-    terms = _terms(_section(tree, "terminations"), "terminations", params, tuple(commands), control.dt)
-    for tname in terms:
-        if tname in rewards:
-            raise SpecError(tree["rewards"].key_where[tname], tname,
-                            f"'{tname}' names both a reward and a termination; give them different names")
-    if not rewards:
-        raise SpecError(tree.at("rewards") if "rewards" in tree else tree.where, "rewards",
-                        "a spec needs at least one reward term")
-    return Spec(name=name, robot=robot, control=control, init=init, commands=commands, rewards=rewards,
-                terminations=terms, terrain=terrain, randomization=rand, params=params, source=path,
-                episode_s=episode_s, reward_clip_min=clip, notes=tuple(notes))
+        return name
+    stem = os.path.splitext(os.path.basename(path))[0]  # the file name, reduced to the same characters
+    return re.sub(r"[^A-Za-z0-9_.+-]", "_", stem)[:64].lstrip("_.+-") or "spec"
 
 
-def _params(m: PMap, context: str) -> dict[str, float]:
-    out = {}
+def _params(m: PMap, context: str) -> dict[str, Param]:
+    """``params:``: each a number, a list of 3/4/12 numbers, or a map of all joint or all leg names to numbers."""
+    out, errs = {}, Collector()
     for name in m:
-        where = m.key_where[name]
-        check_name(name, where, context)
-        if name in schema.FIELDS:
-            raise SpecError(where, context, f"param '{name}' shadows the state field '{name}'; rename it")
-        if name in RESERVED:
-            raise SpecError(where, context, f"param '{name}' is a reserved name of the expression language")
-        out[name] = number(m, name, context)
+        out[name] = errs.attempt(lambda n=name: _param(m, n, context))
+    errs.raise_any()
     return out
 
 
-def _terms(m: PMap, section: str, spec_params: dict, commands: tuple[str, ...], dt: float) -> dict[str, Term]:
-    boolean = section == "terminations"
-    out = {}
+def _param(m: PMap, name: str, context: str) -> Param:
+    where = m.key_where[name]
+    check_name(name, where, context)
+    if name in schema.FIELDS:
+        raise SpecError(where, context, f"param '{name}' shadows the state field '{name}'; rename it")
+    if name in RESERVED:
+        raise SpecError(where, context, f"param '{name}' is a reserved name of the expression language")
+    value, ctx = m[name], f"{context}.{name}"
+    if isinstance(value, PList):
+        if len(value) not in VECTOR_KINDS:
+            raise SpecError(m.at(name), ctx, f"a vector param has 3 (per axis), 4 (per leg) or 12 (per joint) "
+                            f"numbers, got {len(value)}")
+        return tuple(number(item_as_map(value, i), str(i), ctx) for i in range(len(value)))
+    if isinstance(value, PMap):
+        return _named_vector(value, ctx)
+    return number(m, name, context)
+
+
+def _named_vector(m: PMap, ctx: str) -> tuple[float, ...]:
+    """A map of joint names (all 12) or leg names (all 4) to numbers, in canonical order."""
+    names = schema.JOINT_NAMES if any(k in schema.JOINT_NAMES for k in m) else schema.LEG_NAMES
+    what = "joint" if names is schema.JOINT_NAMES else "leg"
+    for key in m:
+        if key not in names:
+            other = "a leg name in a table of joints" if key in schema.LEG_NAMES else \
+                "a joint name in a table of legs" if key in schema.JOINT_NAMES else f"unknown {what} '{excerpt(key)}'"
+            raise SpecError(m.key_where[key], ctx, f"{other}{did_you_mean(key, names)} (a table names all "
+                            f"{len(names)} {what}s: {', '.join(names) if what == 'leg' else 'FR_hip ... RL_calf'})")
+    missing = [n for n in names if n not in m]
+    if missing:
+        raise SpecError(m.where, ctx, f"missing {what}{'s' if len(missing) > 1 else ''}: {', '.join(missing)}")
+    return tuple(number(m, n, ctx) for n in names)
+
+
+def _terms(m: PMap, section: str, base: Scope, terminations, errs: Collector):
+    """Check every term of ``section``; returns ({name: Term}, {name: typed IR}) of those that passed."""
+    out, ir = {}, {}
     for name in m:
-        check_name(name, m.key_where[name], f"{section}.{name}")
-        body = m[name]
-        if isinstance(body, str):  # shorthand: NAME: "expr" (scale 1)
-            body = PMap(expr=body)
-            body.where = m.key_where[name]
-            body.val_where["expr"], body.val_exact["expr"] = m.val_where[name], m.val_exact.get(name, False)
-            if name in m.val_chars:
-                body.val_chars["expr"] = m.val_chars[name]
-        body = expect_map(body, m.at(name), name)
-        allowed = ("expr", "params", "doc") if boolean else ("expr", "scale", "params", "doc")
-        if boolean and "scale" in body:
-            raise SpecError(body.key_where["scale"], name, "terminations have no scale (they end the episode)")
-        check_keys(body, allowed, name)
-        if "expr" not in body:
-            raise SpecError(m.key_where[name], name, "missing 'expr'")
-        expr = body["expr"]
-        if isinstance(expr, bool) or isinstance(expr, (int, float)):
-            expr = str(expr)
-        if not isinstance(expr, str):
-            raise SpecError(body.at("expr"), name, "expr must be an expression written as text")
-        scale = 1.0 if boolean or "scale" not in body else number(body, "scale", name)
-        term_params = _params(_section(body, "params"), f"{name}.params") if "params" in body else {}
-        scope = Scope(params={**spec_params, **term_params}, commands=commands, dt=dt)
-        where = body.at("expr")
-        node = parse(expr, scope, where, name, exact=body.val_exact.get("expr", False),
-                     chars=body.val_chars.get("expr"))
-        _check_result(node, boolean, where, name)
-        used = {n.name for n in _walk_params(node)}
-        for p in term_params:
-            if p not in used:
-                raise SpecError(body["params"].key_where[p], name,
-                                f"param '{p}' is not used by the expression{did_you_mean(p, _names(node))}")
-        out[name] = Term(name=name, expr=expr, scale=scale, params=term_params, where=where)
+        result = errs.attempt(lambda n=name: _term(m, n, section, base, terminations))
+        if result is not None:
+            out[name], ir[name] = result
+    return out, ir
+
+
+def _term(m: PMap, name: str, section: str, base: Scope, terminations):
+    boolean = section == "terminations"
+    check_name(name, m.key_where[name], f"{section}.{name}")
+    body = m[name]
+    if isinstance(body, str):  # shorthand: NAME: "expr" (scale 1)
+        body = PMap(expr=body)
+        body.where = m.key_where[name]
+        body.val_where["expr"], body.val_exact["expr"] = m.val_where[name], m.val_exact.get(name, False)
+        if name in m.val_chars:
+            body.val_chars["expr"] = m.val_chars[name]
+    body = expect_map(body, m.at(name), name)
+    allowed = ("expr", "params", "doc") if boolean else ("expr", "scale", "params", "doc")
+    if boolean and "scale" in body:
+        raise SpecError(body.key_where["scale"], name, "terminations have no scale (they end the episode)")
+    check_keys(body, allowed, name)
+    if "expr" not in body:
+        raise SpecError(m.key_where[name], name, "missing 'expr'")
+    scale = 1.0 if boolean or "scale" not in body else number(body, "scale", name)
+    term_params = _params(_section(body, "params"), f"{name}.params") if "params" in body else {}
+    scope = replace(base, params={**base.params, **term_params}, terminations=terminations)
+    node, expr, where = _expr(body, name, scope)
+    _check_result(node, "termination" if boolean else "reward", where, name)
+    used = {n.name for n in _walk_params(node)}
+    for p in term_params:
+        if p not in used:
+            raise SpecError(body["params"].key_where[p], name,
+                            f"param '{p}' is not used by the expression{did_you_mean(p, _names(node))}")
+    return Term(name=name, expr=expr, scale=scale, params=term_params, where=where), node
+
+
+def _expr(body: PMap, name: str, scope: Scope):
+    """Parse ``body["expr"]``: (typed IR, text, position)."""
+    expr = body["expr"]
+    if isinstance(expr, bool) or isinstance(expr, (int, float)):
+        expr = str(expr)
+    if not isinstance(expr, str):
+        raise SpecError(body.at("expr"), name, "expr must be an expression written as text")
+    where = body.at("expr")
+    node = parse(expr, scope, where, name, exact=body.val_exact.get("expr", False), chars=body.val_chars.get("expr"))
+    return node, expr, where
+
+
+def _observations(tree: PMap, scope: Scope, errs: Collector) -> tuple[Observation, ...]:
+    """``observations: policy: [{name, expr, scale, noise}, ...]``, or legged_gym's default layout."""
+    if "observations" not in tree:
+        return default_observations(scope.commands)
+    section = _section(tree, "observations")
+    check_keys(section, ("policy",), "observations")
+    if "policy" not in section:
+        raise SpecError(section.where, "observations", "missing 'policy' (the ordered list of observed values)")
+    entries = section["policy"]
+    if not isinstance(entries, PList) or not entries:
+        raise SpecError(section.at("policy"), "observations.policy",
+                        "expected a list of entries {name, expr, scale, noise}, at least one")
+    out, seen = [], {}
+    for i, entry in enumerate(entries):
+        obs = errs.attempt(lambda e=entry, i=i: _observation(e, entries.at(i), scope, seen))
+        if obs is not None:
+            out.append(obs)
+    return tuple(out)
+
+
+def _observation(entry, where: str, scope: Scope, seen: dict) -> Observation:
+    body = expect_map(entry, where, "observations.policy")
+    check_keys(body, ("name", "expr", "scale", "noise", "doc"), "observations.policy")
+    for key in ("name", "expr"):
+        if key not in body:
+            raise SpecError(body.where, "observations.policy", f"an entry needs '{key}'")
+    name = body["name"]
+    if not isinstance(name, str):
+        raise SpecError(body.at("name"), "observations.policy", "name must be a name")
+    check_name(name, body.at("name"), "observations.policy")
+    if name in seen:
+        raise SpecError(body.at("name"), name, f"observation '{name}' is listed twice (first at {seen[name]})")
+    seen[name] = body.at("name")
+    ctx = f"observations.{name}"
+    scale = number(body, "scale", ctx) if "scale" in body else 1.0
+    noise = number(body, "noise", ctx, nonneg=True) if "noise" in body else 0.0
+    node, expr, where = _expr(body, name, scope)
+    return Observation(name=name, expr=expr, scale=scale, noise=noise, where=where)
+
+
+def _metrics(tree: PMap, scope: Scope, errs: Collector) -> dict[str, Term]:
+    """``metrics: {forward_speed, tracking}``: per-env float scalars; defaults from :func:`default_metrics`."""
+    section = _section(tree, "metrics")
+    check_keys(section, METRICS, "metrics")
+    out = {}
+    defaults = default_metrics(scope.commands)
+    for name in METRICS:
+        if name in section:
+            body = PMap(expr=section[name])
+            body.where = section.key_where[name]
+            body.val_where["expr"], body.val_exact["expr"] = section.val_where[name], section.val_exact.get(name)
+            if name in section.val_chars:
+                body.val_chars["expr"] = section.val_chars[name]
+        elif name in defaults:
+            body = PMap(expr=defaults[name])
+        else:
+            continue
+
+        def one(name=name, body=body):
+            node, expr, where = _expr(body, f"metrics.{name}", scope)
+            _check_result(node, "metric", where, f"metrics.{name}")
+            return Term(name=name, expr=expr, where=where)
+
+        term = errs.attempt(one)
+        if term is not None:
+            out[name] = term
     return out
 
 
@@ -263,9 +419,13 @@ def _names(node) -> list[str]:
     return [n.name for n in walk(node) if isinstance(n, (FieldRef, ParamRef))]
 
 
-def _check_result(node, boolean: bool, where: str, name: str):
+def _check_result(node, kind: str, where: str, name: str):
+    """A termination is one bool per env; a reward one value per env; a metric one float per env."""
     t = node.t
-    if boolean:
+    if kind == "metric":
+        if t.shape or t.dtype != "float":
+            raise SpecError(where, name, f"a metric must be one number per env, got {t.describe()}")
+    elif kind == "termination":
         if t.dtype != "bool" or t.shape:
             raise SpecError(where, name, f"a termination must be one boolean per env (a comparison), got "
                             f"{t.describe()}" + ("; reduce it with any() or all()" if t.shape else ""))

@@ -4,8 +4,9 @@
 >>> lin_vel_z = term(clip(square(S.base_lin_vel.z), 0.0, P("max_z_vel")), scale=1.0, params={"max_z_vel": 9.0})
 
 ``S.<field>`` is a state field, ``S.<field>.yz`` a swizzle, ``S.dof_pos["hind"]``
-a joint/leg selection, ``S.commands.<name>`` a command, ``S.dt`` the policy
-step and ``P("name")`` a param.  Python's ``and``/``or``/``not`` cannot be
+a joint/leg selection, ``S.commands.<name>`` a command,
+``S.terminations.<name>`` a termination's boolean, ``S.dt`` the policy step,
+``pi`` the constant and ``P("name")`` a param.  Python's ``and``/``or``/``not`` cannot be
 overloaded, so booleans combine with ``&``, ``|`` and ``~``.  :func:`spec`
 takes the same sections as the YAML file (dicts), renders every expression to
 its canonical text and runs the very same checker, so a Python spec and its
@@ -15,10 +16,25 @@ YAML twin give equal Specs and identical generated functions.
 from __future__ import annotations
 
 import inspect
+import math
 
 from rewardspec import state as schema
 from rewardspec.dsl.errors import SpecError, did_you_mean
-from rewardspec.dsl.ir import Bin, Call, CommandRef, Const, Dt, FieldRef, Node, ParamRef, Swizzle, Unary, depth, render
+from rewardspec.dsl.ir import (
+    Bin,
+    Call,
+    CommandRef,
+    Const,
+    Dt,
+    FieldRef,
+    Node,
+    ParamRef,
+    Swizzle,
+    TermRef,
+    Unary,
+    depth,
+    render,
+)
 from rewardspec.dsl.ir import Index as _Index
 
 _SWIZZLE_LETTERS = set("wxyz")
@@ -98,10 +114,18 @@ class _Commands:
         return Expr(CommandRef(name))
 
 
+class _Terminations:
+    def __getattr__(self, name: str) -> Expr:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return Expr(TermRef(name))
+
+
 class _State:
-    """``S``: state fields by attribute, plus ``S.commands.<name>`` and ``S.dt``."""
+    """``S``: state fields by attribute, plus ``S.commands.<name>``, ``S.terminations.<name>`` and ``S.dt``."""
 
     commands = _Commands()
+    terminations = _Terminations()
 
     def __getattr__(self, name: str) -> Expr:
         if name == "dt":
@@ -113,7 +137,7 @@ class _State:
         raise AttributeError(f"unknown state field '{name}'{did_you_mean(name, schema.FIELDS)}")
 
     def __dir__(self):
-        return [*schema.FIELDS, "commands", "dt"]
+        return [*schema.FIELDS, "commands", "terminations", "dt"]
 
 
 S = _State()
@@ -136,10 +160,12 @@ def _fn(name: str, arity: int):
 
 
 square, abs, exp, log, sqrt, tanh = (_fn(n, 1) for n in ("square", "abs", "exp", "log", "sqrt", "tanh"))
+sin, cos, sign = (_fn(n, 1) for n in ("sin", "cos", "sign"))
 sum, mean, max, min, norm, any, all = (_fn(n, 1) for n in ("sum", "mean", "max", "min", "norm", "any", "all"))
 env_mean = _fn("env_mean", 1)
 clip, where = _fn("clip", 3), _fn("where", 3)
-minimum, maximum = _fn("minimum", 2), _fn("maximum", 2)
+minimum, maximum, mod = _fn("minimum", 2), _fn("maximum", 2), _fn("mod", 2)
+pi = math.pi  # the constant pi (a number: it renders as its value)
 
 
 def term(expr, scale: float = 1.0, params: dict | None = None) -> dict:

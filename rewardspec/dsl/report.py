@@ -1,4 +1,4 @@
-"""The human-readable summary ``rewardspec compile`` prints: terms table, init, commands, notes."""
+"""The human-readable summary ``rewardspec compile`` prints: terms, init, commands, observation, metrics, notes."""
 
 from __future__ import annotations
 
@@ -50,6 +50,10 @@ def summary(spec, compiled) -> str:
         lines.append("commands:")
         lines += [f"  {c.name}: uniform [{c.range[0]:g}, {c.range[1]:g}], resampled every {c.resample_s:g} s"
                   for c in spec.commands.values()]
+    lines.append(f"observation: {compiled.observation_size} values: " + ", ".join(
+        f"{name} {size}" + (f" *{scale:g}" if scale != 1.0 else "") + (f" ~{noise:g}" if noise else "")
+        for name, size, scale, noise in compiled.observation_layout))
+    lines.append("metrics: " + ", ".join(f"{n} = {render(node)}" for n, node in compiled.ir["metrics"].items()))
     lines.append(f"state fields read: {', '.join(sorted(compiled.fields))}")
     for note in spec.notes:
         lines.append(f"note: {note}")

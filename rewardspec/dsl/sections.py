@@ -13,7 +13,7 @@ import dataclasses
 import math
 
 from rewardspec import state as schema
-from rewardspec.dsl.errors import SpecError, did_you_mean, excerpt
+from rewardspec.dsl.errors import Collector, SpecError, did_you_mean, excerpt
 from rewardspec.dsl.yamlpos import PList, PMap
 from rewardspec.spec import Command, Control, Init, Randomization, Terrain
 
@@ -60,13 +60,14 @@ def num_range(m: PMap, key: str, context: str, *, positive=False, nonneg=False) 
     v, where, ctx = m[key], m.at(key), f"{context}.{key}"
     if not isinstance(v, PList) or len(v) != 2:
         raise SpecError(where, ctx, f"expected a range [lo, hi], got {_kind(v)}")
-    lo, hi = (number(_as_map(v, i), str(i), ctx, positive=positive, nonneg=nonneg) for i in range(2))
+    lo, hi = (number(item_as_map(v, i), str(i), ctx, positive=positive, nonneg=nonneg) for i in range(2))
     if lo > hi:
         raise SpecError(where, ctx, f"range is reversed: [{lo}, {hi}] (lo must be <= hi)")
     return lo, hi
 
 
-def _as_map(seq: PList, i: int) -> PMap:
+def item_as_map(seq: PList, i: int) -> PMap:
+    """Item ``i`` of a positioned list as a one-key positioned mapping ``{"i": item}`` (for :func:`number`)."""
     m = PMap({str(i): seq[i]})
     m.val_where[str(i)] = seq.at(i)
     return m
@@ -144,18 +145,23 @@ def build_randomization(m: PMap) -> Randomization:
 
 def build_commands(m: PMap) -> dict[str, Command]:
     """``commands: NAME: {range: [lo, hi], resample_s: S}`` → ``{name: Command}``."""
-    out = {}
-    for name, body in m.items():
-        ctx = f"commands.{name}"
-        check_name(name, m.key_where[name], ctx)
-        body = expect_map(body, m.at(name), ctx)
-        check_keys(body, ("range", "resample_s", "doc"), ctx)
-        if "range" not in body:
-            raise SpecError(m.key_where[name], ctx, "missing 'range: [lo, hi]'")
-        lo_hi = num_range(body, "range", ctx)
-        resample = number(body, "resample_s", ctx, positive=True) if "resample_s" in body else 10.0
-        out[name] = Command(name=name, range=lo_hi, resample_s=resample)
+    out, errs = {}, Collector()
+    for name in m:
+        out[name] = errs.attempt(lambda n=name: _command(m, n))
+    errs.raise_any()
     return out
+
+
+def _command(m: PMap, name: str) -> Command:
+    ctx = f"commands.{name}"
+    check_name(name, m.key_where[name], ctx)
+    body = expect_map(m[name], m.at(name), ctx)
+    check_keys(body, ("range", "resample_s", "doc"), ctx)
+    if "range" not in body:
+        raise SpecError(m.key_where[name], ctx, "missing 'range: [lo, hi]'")
+    lo_hi = num_range(body, "range", ctx)
+    resample = number(body, "resample_s", ctx, positive=True) if "resample_s" in body else 10.0
+    return Command(name=name, range=lo_hi, resample_s=resample)
 
 
 MAX_NAME = 64
@@ -201,7 +207,7 @@ def _quat(m: PMap, notes: list[str]) -> tuple[float, float, float, float]:
     ctx = f"init.base_quat.{conv}"
     if not isinstance(vals, PList) or len(vals) != 4:
         raise SpecError(q.at(conv), ctx, f"expected 4 numbers, got {_kind(vals)}")
-    xs = [number(_as_map(vals, i), str(i), ctx) for i in range(4)]
+    xs = [number(item_as_map(vals, i), str(i), ctx) for i in range(4)]
     norm = math.sqrt(sum(x * x for x in xs))
     if norm < 1e-9:
         raise SpecError(q.at(conv), ctx, "quaternion has zero length")
@@ -218,10 +224,10 @@ def _base_pos(m: PMap) -> tuple[float, float, float | None]:
     v = m["base_pos"]
     if not isinstance(v, PList) or len(v) not in (2, 3):
         raise SpecError(m.at("base_pos"), "init.base_pos", f"expected [x, y] or [x, y, z|auto], got {_kind(v)}")
-    x, y = (number(_as_map(v, i), str(i), "init.base_pos") for i in range(2))
+    x, y = (number(item_as_map(v, i), str(i), "init.base_pos") for i in range(2))
     if len(v) == 2 or v[2] is None or v[2] == "auto":
         return (x, y, None)
-    return (x, y, number(_as_map(v, 2), "2", "init.base_pos", positive=True))
+    return (x, y, number(item_as_map(v, 2), "2", "init.base_pos", positive=True))
 
 
 def _joints(j: PMap, notes: list[str]) -> dict[str, float]:
