@@ -341,3 +341,31 @@ def test_every_yaml_float_spelling_is_a_number():
     assert load_text(text, "f.yaml").commands["c"].range == (-1.0, 0.2)
     assert math.isclose(load_text(_spec("  a: base_height\n", "params: {k: 1_000.5}\n"), "f.yaml").params["k"],
                         1000.5)
+
+
+def test_python_twin_of_the_additions():
+    from rewardspec.dsl import S, mod, pi, sign, sin, spec, term, termination
+
+    joints = dict(zip(schema.JOINT_NAMES, POSE, strict=True))
+    py = spec("lang", init={"joints": joints}, commands={"vel": {"range": [0.0, 1.0]}},
+              params={"w": [1.0, 2.0, 3.0, 4.0]},
+              rewards={"clock": term(sin(pi * (2.0 * mod(S.terrain_level * S.dt, 0.5))) + sign(S.commands.vel),
+                                     1.0),
+                       "feet": term(mod(S.base_height, 0.3) * 2.0, 0.5),
+                       "fall": term(S.terminations.low, -10.0)},
+              terminations={"low": termination(S.base_height < 0.2)})
+    yaml = load_text(f"""name: lang
+init:
+  joints: {JOINTS}
+commands:
+  vel: {{range: [0.0, 1.0]}}
+params: {{w: [1.0, 2.0, 3.0, 4.0]}}
+rewards:
+  clock: {{expr: "sin(pi * (2.0 * mod(terrain_level * dt, 0.5))) + sign(commands.vel)", scale: 1.0}}
+  feet: {{expr: "mod(base_height, 0.3) * 2.0", scale: 0.5}}
+  fall: {{expr: terminations.low, scale: -10.0}}
+terminations:
+  low: {{expr: base_height < 0.2}}
+""", "lang.yaml")
+    assert rewardspec.compile(py, "torch").source == rewardspec.compile(yaml, "torch").source
+    assert py.params["w"] == (1.0, 2.0, 3.0, 4.0)
