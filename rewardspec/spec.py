@@ -127,7 +127,7 @@ def default_observations(commands) -> tuple[Observation, ...]:
     return (
         Observation("projected_gravity", "projected_gravity", 1.0, 0.05),
         Observation("base_ang_vel", "base_ang_vel", 0.25, 0.2),
-        *(Observation(f"command_{name}", f"commands.{name}", 1.0, 0.0) for name in commands),
+        *(Observation(f"commands.{name}", f"commands.{name}", 1.0, 0.0) for name in commands),
         Observation("dof_pos", "dof_pos - default_dof_pos", 1.0, 0.01),
         Observation("dof_vel", "dof_vel", 0.05, 1.5),
         Observation("actions", "actions", 1.0, 0.0),

@@ -65,7 +65,10 @@ def test_jax_and_torch_agree_on_every_term(compiled, name):
             unscaled = ct.term_functions[term](stt, ct_cmd).numpy()
             np.testing.assert_allclose(value.numpy(), spec.rewards[term].scale * unscaled, rtol=1e-6, atol=1e-7)
             np.testing.assert_allclose(np.asarray(termsj[term]), value.numpy(), rtol=1e-5, atol=1e-6)
-        np.testing.assert_allclose(tt.numpy(), sum(v.numpy() for v in termst.values()), rtol=1e-5, atol=1e-5)
+        want = sum(v.numpy() for v in termst.values())
+        if spec.reward_clip_min is not None:  # e.g. a1_flat_walk: legged_gym's only_positive_rewards
+            want = np.maximum(want, spec.reward_clip_min)
+        np.testing.assert_allclose(tt.numpy(), want, rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(np.asarray(tj), tt.numpy(), rtol=1e-5, atol=1e-5)
         dj, _ = cj.terminations(sj, cj_cmd)
         dt_, _ = ct.terminations(stt, ct_cmd)

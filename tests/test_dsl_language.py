@@ -233,8 +233,8 @@ def test_default_observation_is_legged_gyms():
     """Absent section: projected_gravity, base_ang_vel*0.25, commands, dof_pos-default, dof_vel*0.05, actions."""
     spec = load_text(_spec("  a: base_height\n"), "d.yaml")
     cj, ct = _both(spec)
-    assert [n for n, *_ in ct.observation_layout] == ["projected_gravity", "base_ang_vel", "command_vel",
-                                                      "command_yaw", "dof_pos", "dof_vel", "actions"]
+    assert [n for n, *_ in ct.observation_layout] == ["projected_gravity", "base_ang_vel", "commands.vel",
+                                                      "commands.yaw", "dof_pos", "dof_vel", "actions"]
     assert ct.observation_size == 3 + 3 + 2 + 12 + 12 + 12
     noise = np.concatenate([np.full(3, 0.05), np.full(3, 0.2 * 0.25), np.zeros(2), np.full(12, 0.01),
                             np.full(12, 1.5 * 0.05), np.zeros(12)])

@@ -42,6 +42,7 @@ def plain_twin():
         init={"base_quat": {"xyzw": [0.0, -1.0, 0.0, 1.0]}, "base_pos": [0.0, 0.0, "auto"], "joints": JOINTS,
               "dof_pos_noise": 0.05, "base_pos_noise": 0.5, "base_yaw_noise": 3.14159, "base_vel_noise": 0.1},
         commands={"vel_z": {"range": [0.0, 3.0], "resample_s": 10.0}},
+        metrics={"forward_speed": S.base_lin_vel.z, "tracking": S.commands.vel_z},
         params={"min_base_height": 0.25, "min_uprightness": 0.5},
         rewards={
             "torques": term(sum(square(S.torques)), -0.0002),
