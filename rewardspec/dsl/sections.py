@@ -13,7 +13,7 @@ import dataclasses
 import math
 
 from rewardspec import state as schema
-from rewardspec.dsl.errors import SpecError, did_you_mean
+from rewardspec.dsl.errors import Collector, SpecError, did_you_mean, excerpt
 from rewardspec.dsl.yamlpos import PList, PMap
 from rewardspec.spec import Command, Control, Init, Randomization, Terrain
 
@@ -35,7 +35,7 @@ def check_keys(m: PMap, allowed, context: str):
     for key in m:
         if key not in allowed:
             hint = did_you_mean(key, allowed) or f" (allowed: {', '.join(allowed)})"
-            raise SpecError(m.key_where[key], context, f"unknown key '{key}'{hint}")
+            raise SpecError(m.key_where[key], context, f"unknown key '{excerpt(key)}'{hint}")
 
 
 def number(m: PMap, key: str, context: str, *, positive=False, nonneg=False, integer=False) -> float:
@@ -60,13 +60,14 @@ def num_range(m: PMap, key: str, context: str, *, positive=False, nonneg=False) 
     v, where, ctx = m[key], m.at(key), f"{context}.{key}"
     if not isinstance(v, PList) or len(v) != 2:
         raise SpecError(where, ctx, f"expected a range [lo, hi], got {_kind(v)}")
-    lo, hi = (number(_as_map(v, i), str(i), ctx, positive=positive, nonneg=nonneg) for i in range(2))
+    lo, hi = (number(item_as_map(v, i), str(i), ctx, positive=positive, nonneg=nonneg) for i in range(2))
     if lo > hi:
         raise SpecError(where, ctx, f"range is reversed: [{lo}, {hi}] (lo must be <= hi)")
     return lo, hi
 
 
-def _as_map(seq: PList, i: int) -> PMap:
+def item_as_map(seq: PList, i: int) -> PMap:
+    """Item ``i`` of a positioned list as a one-key positioned mapping ``{"i": item}`` (for :func:`number`)."""
     m = PMap({str(i): seq[i]})
     m.val_where[str(i)] = seq.at(i)
     return m
@@ -78,9 +79,9 @@ def _kind(v) -> str:
     if isinstance(v, bool):
         return f"a boolean ({v})"
     if isinstance(v, str):
-        return f"a string '{v}'"
+        return f"a string '{excerpt(v, 30)}'"
     if isinstance(v, (int, float)):
-        return f"a number ({v})"
+        return f"a number ({excerpt(v, 30)})"
     if isinstance(v, list):
         return f"a list of {len(v)}"
     if isinstance(v, dict):
@@ -120,7 +121,7 @@ def build_terrain(m: PMap) -> Terrain:
     kind = m.get("type", "plane")
     if kind not in TERRAIN_TYPES:
         raise SpecError(m.at("type"), "terrain.type",
-                        f"unknown terrain '{kind}'{did_you_mean(str(kind), TERRAIN_TYPES)} "
+                        f"unknown terrain '{excerpt(kind)}'{did_you_mean(str(kind), TERRAIN_TYPES)} "
                         f"(choose {', '.join(TERRAIN_TYPES)})")
     rest = PMap({k: v for k, v in m.items() if k != "type"})
     rest.key_where, rest.val_where = m.key_where, m.val_where  # positions of the remaining keys
@@ -144,28 +145,40 @@ def build_randomization(m: PMap) -> Randomization:
 
 def build_commands(m: PMap) -> dict[str, Command]:
     """``commands: NAME: {range: [lo, hi], resample_s: S}`` → ``{name: Command}``."""
-    out = {}
-    for name, body in m.items():
-        ctx = f"commands.{name}"
-        check_name(name, m.key_where[name], ctx)
-        body = expect_map(body, m.at(name), ctx)
-        check_keys(body, ("range", "resample_s", "doc"), ctx)
-        if "range" not in body:
-            raise SpecError(m.key_where[name], ctx, "missing 'range: [lo, hi]'")
-        lo_hi = num_range(body, "range", ctx)
-        resample = number(body, "resample_s", ctx, positive=True) if "resample_s" in body else 10.0
-        out[name] = Command(name=name, range=lo_hi, resample_s=resample)
+    out, errs = {}, Collector()
+    for name in m:
+        out[name] = errs.attempt(lambda n=name: _command(m, n))
+    errs.raise_any()
     return out
 
 
+def _command(m: PMap, name: str) -> Command:
+    ctx = f"commands.{name}"
+    check_name(name, m.key_where[name], ctx)
+    body = expect_map(m[name], m.at(name), ctx)
+    check_keys(body, ("range", "resample_s", "doc"), ctx)
+    if "range" not in body:
+        raise SpecError(m.key_where[name], ctx, "missing 'range: [lo, hi]'")
+    lo_hi = num_range(body, "range", ctx)
+    resample = number(body, "resample_s", ctx, positive=True) if "resample_s" in body else 10.0
+    return Command(name=name, range=lo_hi, resample_s=resample)
+
+
+MAX_NAME = 64
+
+
 def check_name(name: str, where: str, context: str):
-    """Term, command and param names must be plain identifiers (they become Python names)."""
+    """Term, command, param and observation names must be plain ASCII identifiers of at most 64 characters."""
     import keyword
 
-    if not name.isidentifier() or keyword.iskeyword(name) or not name.isascii():
-        raise SpecError(where, context, f"'{name}' is not a valid name (letters, digits and _, not a keyword)")
+    if not name.isascii() or not name.isidentifier() or keyword.iskeyword(name):
+        raise SpecError(where, context, f"'{excerpt(name)}' is not a valid name (ASCII letters, digits and _, "
+                        "not a keyword)")
     if name.startswith("_"):
         raise SpecError(where, context, f"'{name}': names may not start with '_'")
+    if len(name) > MAX_NAME:
+        raise SpecError(where, context, f"'{excerpt(name)}' is {len(name)} characters long; names have at most "
+                        f"{MAX_NAME}")
 
 
 def build_init(m: PMap, notes: list[str]) -> Init:
@@ -194,7 +207,7 @@ def _quat(m: PMap, notes: list[str]) -> tuple[float, float, float, float]:
     ctx = f"init.base_quat.{conv}"
     if not isinstance(vals, PList) or len(vals) != 4:
         raise SpecError(q.at(conv), ctx, f"expected 4 numbers, got {_kind(vals)}")
-    xs = [number(_as_map(vals, i), str(i), ctx) for i in range(4)]
+    xs = [number(item_as_map(vals, i), str(i), ctx) for i in range(4)]
     norm = math.sqrt(sum(x * x for x in xs))
     if norm < 1e-9:
         raise SpecError(q.at(conv), ctx, "quaternion has zero length")
@@ -211,10 +224,10 @@ def _base_pos(m: PMap) -> tuple[float, float, float | None]:
     v = m["base_pos"]
     if not isinstance(v, PList) or len(v) not in (2, 3):
         raise SpecError(m.at("base_pos"), "init.base_pos", f"expected [x, y] or [x, y, z|auto], got {_kind(v)}")
-    x, y = (number(_as_map(v, i), str(i), "init.base_pos") for i in range(2))
+    x, y = (number(item_as_map(v, i), str(i), "init.base_pos") for i in range(2))
     if len(v) == 2 or v[2] is None or v[2] == "auto":
         return (x, y, None)
-    return (x, y, number(_as_map(v, 2), "2", "init.base_pos", positive=True))
+    return (x, y, number(item_as_map(v, 2), "2", "init.base_pos", positive=True))
 
 
 def _joints(j: PMap, notes: list[str]) -> dict[str, float]:
@@ -222,7 +235,7 @@ def _joints(j: PMap, notes: list[str]) -> dict[str, float]:
     for name in j:
         if name not in schema.JOINT_NAMES:
             raise SpecError(j.key_where[name], "init.joints",
-                            f"unknown joint '{name}'{did_you_mean(name, schema.JOINT_NAMES)}")
+                            f"unknown joint '{excerpt(name)}'{did_you_mean(name, schema.JOINT_NAMES)}")
         out[name] = number(j, name, "init.joints")
         lo, hi = A1_JOINT_LIMITS[name.split("_")[1]]
         if not lo <= out[name] <= hi:
