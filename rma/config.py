@@ -17,22 +17,12 @@ from rma.errors import RMAError
 
 @dataclass
 class EnvConfig:
-    """Observation scales and noise, metrics axis, curriculum switch (legged_gym names and defaults)."""
+    """Trainer-side env switches (the observation, its scales and noise, and the metrics are the spec's)."""
 
-    ang_vel_scale: float = 0.25  # base_ang_vel * 0.25
-    commands_scale: float = 1.0  # every command * this
-    dof_pos_scale: float = 1.0  # (dof_pos - default) * 1
-    dof_vel_scale: float = 0.05  # dof_vel * 0.05
     clip_obs: float = 100.0  # observations clipped to +-clip_obs after normalisation
-    add_noise: bool = False  # uniform observation noise (scaled by noise_level)
+    add_noise: bool = False  # the spec's uniform observation noise on/off (scaled by noise_level)
     noise_level: float = 1.0
-    noise_gravity: float = 0.05  # per-component noise amplitudes, before the obs scales
-    noise_ang_vel: float = 0.2
-    noise_dof_pos: float = 0.01
-    noise_dof_vel: float = 1.5
     history_len: int = 50  # steps of (x_t, a_{t-1}) seen by the adaptation module
-    forward_axis: str = "z"  # body axis of travel: "z" in the bipedal stance (nose up), "x" on four legs
-    speed_command: str = ""  # command tracked by forward speed ("" = the spec's first command, if any)
     curriculum: bool = True  # terrain curriculum (only where the spec's terrain has one)
     promote_levels: int = 2  # promote an env that climbed >= this many levels above its spawn
 
@@ -136,11 +126,22 @@ def to_dict(cfg: TrainConfig) -> dict:
     return dataclasses.asdict(cfg)
 
 
+RETIRED = {
+    **{f"env.{k}": "the spec's observations: section declares the scales and noise" for k in (
+        "ang_vel_scale", "commands_scale", "dof_pos_scale", "dof_vel_scale", "noise_gravity", "noise_ang_vel",
+        "noise_dof_pos", "noise_dof_vel")},
+    "env.forward_axis": "the spec's metrics: forward_speed declares it",
+    "env.speed_command": "the spec's metrics: tracking declares it",
+}
+"""Keys of older configs, now declared by the spec: ignored in stored configs, refused by ``--set``."""
+
+
 def from_dict(data: dict) -> TrainConfig:
-    """Rebuild a :class:`TrainConfig` from :func:`to_dict` output (unknown keys are errors)."""
+    """Rebuild a :class:`TrainConfig` from :func:`to_dict` output (unknown keys are errors, retired ones skipped)."""
     cfg = TrainConfig()
     for key, value in _flatten(data):
-        _assign(cfg, key, value, where="config")
+        if key not in RETIRED:
+            _assign(cfg, key, value, where="config")
     return cfg
 
 
@@ -150,6 +151,8 @@ def apply_overrides(cfg: TrainConfig, items: list[str]) -> TrainConfig:
         if "=" not in item:
             raise RMAError(f"--set {item!r}: expected key=value, e.g. ppo.learning_rate=3e-4")
         key, text = item.split("=", 1)
+        if key.strip() in RETIRED:
+            raise RMAError(f"--set {key.strip()}: no longer a trainer setting; {RETIRED[key.strip()]}")
         try:
             value = yaml.safe_load(text)
         except yaml.YAMLError as exc:

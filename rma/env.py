@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import torch
 
-from rewardspec.task import Task, TaskError, episode_reset, episode_step
+from rewardspec.task import Task, episode_reset, episode_step
 from rewardspec.task.engines import BackendEngine
 from rma.config import EnvConfig
 from rma.errors import RMAError
@@ -43,11 +43,8 @@ class Step:
 
 def make_task(compiled, cfg: EnvConfig) -> Task:
     """The :class:`~rewardspec.task.Task` of ``compiled`` under the trainer's env settings."""
-    try:
-        return Task(compiled, obs_noise=cfg.noise_level if cfg.add_noise else 0.0, curriculum=cfg.curriculum,
-                    promote_levels=cfg.promote_levels, forward_axis=cfg.forward_axis, speed_command=cfg.speed_command)
-    except TaskError as exc:
-        raise RMAError(str(exc)) from None
+    return Task(compiled, obs_noise=cfg.noise_level if cfg.add_noise else 0.0, curriculum=cfg.curriculum,
+                promote_levels=cfg.promote_levels)
 
 
 class StepwiseDriver:
@@ -110,7 +107,8 @@ class RMAEnv:
         self.task = make_task(compiled, cfg)
         self.dt = self.task.dt
         self.command_names, self.term_names = self.task.command_names, self.task.term_names
-        self.speed_command, self.curriculum = self.task.speed_command, self.task.curriculum
+        self.tracks, self.curriculum = self.task.tracks, self.task.curriculum
+        self.tracking_name = self.spec.metrics["tracking"].expr if self.tracks else ""
         self.obs_dim, self.obs_layout = self.task.obs_dim, self.task.obs_layout
         self.fused = fused_mod.FusedDriver.supported(backend, self.device) if fused is None else bool(fused)
         if self.fused:
@@ -161,7 +159,7 @@ class RMAEnv:
         level, interval = out.level, out.height_interval
         if level.dim() == 2:  # a rollout: the highest level of each env over its steps
             level, interval = level.amax(0), interval.amax(0)
-        self.stats.record_step(out.speed.reshape(-1), out.track_error.reshape(-1) if self.speed_command else None,
+        self.stats.record_step(out.speed.reshape(-1), out.track_error.reshape(-1) if self.tracks else None,
                                level, interval)
         t = len(self.term_names)
         self.stats.record_episodes(out.done.reshape(-1), out.terminated.reshape(-1), out.time_out.reshape(-1),
@@ -170,6 +168,11 @@ class RMAEnv:
         self.nonfinite_obs += out.bad_obs_columns.reshape(-1, self.obs_dim).sum(0)
         self.invalid_steps += out.invalid.sum()
         self.recorded_steps += out.invalid.numel()
+
+    def metrics_now(self) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The spec's ``(forward_speed, tracking)`` of the current state (N,), tracking None if undeclared."""
+        m = self.compiled.metrics(self.state, self.task.command_dict(self.commands))
+        return m["forward_speed"], m.get("tracking")
 
     def read_nonfinite(self) -> dict:
         """Non-finite counts since the last read (one host read), then zeroed.

@@ -99,7 +99,7 @@ def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024,
             env.step(policy(env))
             bar.update()
     running = int((env.episode_length > 0).sum())  # unfinished episodes (not the ones re-spawned just now)
-    result = env.stats.read(env.dt, bool(env.speed_command), running=running)
+    result = env.stats.read(env.dt, env.tracks, running=running)
     result.update(num_envs=env.num_envs, seconds=steps * env.dt, backend=backend, spec=spec_path,
                   checkpoint=ckpt_path, kind=ckpt["kind"], iteration=int(ckpt["iteration"]),
                   nonfinite_resets=int(getattr(env.backend, "num_nonfinite_resets", 0)),

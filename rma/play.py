@@ -34,7 +34,7 @@ class Rollout:
     """What :func:`rollout` records: ``k`` shown envs, ``T`` policy steps (rows ``0..T`` are poses)."""
 
     qpos: np.ndarray  # (T+1, k, nq) MuJoCo qpos of the shown envs, initial pose first
-    speed: np.ndarray  # (T+1, k) forward speed (m/s, along env.forward_axis)
+    speed: np.ndarray  # (T+1, k) forward speed (m/s, the spec's metrics.forward_speed)
     command: np.ndarray | None  # (T+1, k) the speed command, None when the spec has none
     reward: np.ndarray  # (T+1, k) total reward rate of the step that led to the pose (per s; row 0 NaN)
     terms: np.ndarray  # (T, terms) env 0's scaled reward terms (per s)
@@ -47,12 +47,11 @@ class Rollout:
 def rollout(env, policy, steps: int, shown: int = 1) -> Rollout:
     """Run ``steps`` policy steps, recording the first ``shown`` envs (poses, speed, command, reward)."""
     k = max(1, min(shown, env.num_envs))
-    cmd_index = env.command_names.index(env.speed_command) if env.speed_command else None
 
     def snapshot():
-        speed = env.state["base_lin_vel"][:k, env.task.forward_index].cpu().numpy()
-        command = env.commands[:k, cmd_index].cpu().numpy() if cmd_index is not None else None
-        return _qpos(env)[:k], speed, command
+        speed, tracked = env.metrics_now()
+        command = tracked[:k].cpu().numpy() if tracked is not None else None
+        return _qpos(env)[:k], speed[:k].cpu().numpy(), command
 
     q0, s0, c0 = snapshot()
     qpos, speed, command, reward = [q0], [s0], [c0], [np.full(k, np.nan)]
@@ -69,9 +68,9 @@ def rollout(env, policy, steps: int, shown: int = 1) -> Rollout:
             dones.append(bool(step.dones[0]))
             bar.update()
     return Rollout(
-        qpos=np.stack(qpos), speed=np.stack(speed), command=np.stack(command) if cmd_index is not None else None,
+        qpos=np.stack(qpos), speed=np.stack(speed), command=np.stack(command) if env.tracks else None,
         reward=np.stack(reward), terms=np.stack(terms) if terms else np.zeros((0, len(env.term_names))),
-        dones=np.array(dones, dtype=bool), term_names=list(env.term_names), command_name=env.speed_command,
+        dones=np.array(dones, dtype=bool), term_names=list(env.term_names), command_name=env.tracking_name,
         dt=env.dt)
 
 

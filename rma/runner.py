@@ -257,7 +257,7 @@ class TeacherRunner(Loop):
         t0 = time.perf_counter()
         norms = self._normalizer_copies()  # restored if the rollout has no valid sample
         reward_sum = self.collect()
-        metrics = env.stats.read(env.dt, bool(env.speed_command))  # the iteration's one host read (and sync)
+        metrics = env.stats.read(env.dt, env.tracks)  # the iteration's one host read (and sync)
         t1 = time.perf_counter()
         losses = self.ppo.update()
         if losses["surrogate"] is None:  # not one valid sample: the iteration leaves the networks as they were

@@ -38,7 +38,7 @@ for step in ${STEPS:-bench:plain:8192}; do
       elif [ "$kind" = train ]; then args=(--backend mjx --spec "specs/${spec}.yaml" --run-dir "$rd" --num-envs "${b:-4096}");
       else args=(--backend mjx --spec "specs/${spec}.yaml" --phase student --num-envs "${b:-4096}" \
         --teacher "runs/${spec}-teacher/checkpoints/latest.pt" --run-dir "$rd"); fi
-      # shellcheck disable=SC2086  # $EXTRA: extra trainer flags, e.g. EXTRA="--set env.forward_axis=x"
+      # shellcheck disable=SC2086  # $EXTRA: extra trainer flags, e.g. EXTRA="--set ppo.learning_rate=3e-4"
       timeout "$(python3 -c "print(int(${mins} * 60 + 90))")" $RMA train "${args[@]}" ${EXTRA:-} --iterations 100000 \
         --max-minutes "$mins" --quiet 2>&1 | grep -v warp | tail -40
       cp "$rd/metrics.csv" "$OUT/${spec}-${kind}-metrics.csv" 2>/dev/null

@@ -147,11 +147,19 @@ def test_a_non_finite_reward_resets_the_env_masks_the_sample_and_names_the_term(
     assert m["falls"] == 0 and m["time_outs"] == 0  # neither a fall nor a time-out
 
 
-def test_task_config_errors_are_one_line(tmp_path):
-    spec, compiled = _spec(tmp_path)
+def test_metrics_come_from_the_spec_and_retired_settings_are_refused(tmp_path):
+    from rma.config import TrainConfig, apply_overrides, from_dict, to_dict
     from rma.errors import RMAError
 
-    with pytest.raises(RMAError, match="env.forward_axis 'w': choose x, y or z"):
-        make_task(compiled, EnvConfig(forward_axis="w"))
-    with pytest.raises(RMAError, match="env.speed_command 'vel_y'"):
-        make_task(compiled, EnvConfig(speed_command="vel_y"))
+    spec, compiled = _spec(tmp_path, metrics={"forward_speed": "base_lin_vel.y", "tracking": "commands.vel_x"})
+    env = make_env("torch_mujoco", spec, compiled, 2, 0, "cpu", EnvConfig())
+    env.reset()
+    speed, tracked = env.metrics_now()
+    _close(speed, env.state["base_lin_vel"][:, 1], "forward_speed")
+    _close(tracked, env.commands[:, 0], "tracking")
+    with pytest.raises(RMAError, match="--set env.forward_axis: no longer a trainer setting; the spec's metrics"):
+        apply_overrides(TrainConfig(), ["env.forward_axis=x"])
+    old = to_dict(TrainConfig())
+    old["env"].update(forward_axis="x", ang_vel_scale=0.25)  # a checkpoint's config from before
+    assert from_dict(old).env == EnvConfig()
+    assert make_task(compiled, EnvConfig()).tracks

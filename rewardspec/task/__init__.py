@@ -4,6 +4,6 @@ auto-reset, curriculum, env factors), written once over an array namespace for e
 See :mod:`rewardspec.task.episode` for the step and :mod:`rewardspec.task.engines` for the engines.
 """
 
-from rewardspec.task.episode import Engine, StepOut, Task, TaskError, TaskState, episode_reset, episode_step
+from rewardspec.task.episode import Engine, StepOut, Task, TaskState, episode_reset, episode_step
 
-__all__ = ["Engine", "StepOut", "Task", "TaskError", "TaskState", "episode_reset", "episode_step"]
+__all__ = ["Engine", "StepOut", "Task", "TaskState", "episode_reset", "episode_step"]

@@ -26,11 +26,6 @@ from typing import Any, NamedTuple, Protocol
 from rewardspec.robot.kinematics import const
 
 NUM_ACTIONS = 12
-_AXES = {"x": 0, "y": 1, "z": 2}
-
-
-class TaskError(ValueError):
-    """The task cannot be built for this spec and configuration (one-line message)."""
 
 
 class Engine(Protocol):
@@ -74,8 +69,8 @@ class StepOut(NamedTuple):
     ep_length: Any  # (N,) the ended episode's length in steps (0 where not done)
     ep_terms: Any  # (N, T) the ended episode's per-term sums (0 where not done)
     terms: Any  # (N, T) this step's scaled reward terms (before * dt; 0 where non-finite)
-    speed: Any  # (N,) forward speed (the spec's metric)
-    track_error: Any  # (N,) |forward speed - tracked command| (0 without a command)
+    speed: Any  # (N,) forward speed (the spec's metrics.forward_speed)
+    track_error: Any  # (N,) |forward_speed - metrics.tracking| (0 when the spec tracks nothing)
     level: Any  # (N,) terrain level
     height_interval: Any  # (N,) stair height
     bad_terms: Any  # (T,) envs whose reward term went non-finite this step
@@ -87,11 +82,11 @@ class Task:
 
     ``compiled`` is a :class:`rewardspec.Compiled` of the same target as ``xp``;
     ``obs_noise`` scales the spec's observation noise (0 turns it off);
-    ``curriculum`` enables the stairs curriculum where the terrain has one.
+    ``curriculum`` enables the stairs curriculum where the terrain has one.  The observation and
+    the metrics are the spec's (``Compiled.observe``, ``Compiled.metrics``).
     """
 
-    def __init__(self, compiled, *, obs_noise: float = 0.0, curriculum: bool = True, promote_levels: int = 2,
-                 forward_axis: str = "x", speed_command: str = ""):
+    def __init__(self, compiled, *, obs_noise: float = 0.0, curriculum: bool = True, promote_levels: int = 2):
         spec = compiled.spec
         self.compiled, self.spec = compiled, spec
         self.dt = float(spec.control.dt)
@@ -104,18 +99,10 @@ class Task:
         self.curriculum = bool(curriculum and terrain.type == "pit_stairs" and terrain.curriculum)
         self.num_levels = int(terrain.num_levels) if terrain.type == "pit_stairs" else 0
         self.promote_levels = int(promote_levels)
-        if forward_axis not in _AXES:
-            raise TaskError(f"env.forward_axis {forward_axis!r}: choose x, y or z")
-        self.forward_index = _AXES[forward_axis]
-        self.speed_command = speed_command or (self.command_names[0] if self.command_names else "")
-        if self.speed_command and self.speed_command not in self.command_names:
-            raise TaskError(f"env.speed_command {self.speed_command!r}: the spec's commands are "
-                            f"{', '.join(self.command_names) or 'none'}")
-        observation = compiled if hasattr(compiled, "observe") else _DefaultObservation(compiled)
-        self._observation = observation
-        self.obs_layout = tuple(observation.observation_layout)  # ((name, size, scale, noise), ...)
+        self.tracks = "tracking" in spec.metrics  # forward_speed is held against a commanded value
+        self.obs_layout = tuple(compiled.observation_layout)  # ((name, size, scale, noise), ...)
         self.obs_dim = sum(size for _, size, _, _ in self.obs_layout)
-        self.obs_noise = [float(obs_noise) * a for a in observation.observation_noise]  # uniform +- amplitude
+        self.obs_noise = [float(obs_noise) * a for a in compiled.observation_noise]  # uniform +- amplitude, (D,)
         nc = len(self.command_names)
         # uniform draws per env and step: commands at reset, commands at resample, obs noise, curriculum ring
         self.num_uniforms = 2 * nc + self.obs_dim + 1
@@ -154,7 +141,7 @@ class Task:
 
     def observe(self, xp, state: dict, commands, u):
         """The spec's observation (N, D) with uniform noise in +-``obs_noise`` from ``u`` (N, num_uniforms)."""
-        obs = self._observation.observe(state, self.command_dict(commands))
+        obs = self.compiled.observe(state, self.command_dict(commands))
         if any(self.obs_noise):
             amp = const(xp, obs, self.obs_noise)
             obs = obs + (2.0 * self.draws(u, "noise") - 1.0) * amp
@@ -203,11 +190,9 @@ class Task:
         ep_reward = ts.episode_reward + reward
         ep_terms = ts.episode_terms + stacked * self.dt
         level = state["terrain_level"]
-        speed = state["base_lin_vel"][:, self.forward_index]
-        if self.speed_command:
-            track = xp.abs(speed - ts.commands[:, self.command_names.index(self.speed_command)])
-        else:
-            track = speed * 0.0
+        metrics = self.compiled.metrics(state, commands)
+        speed = metrics["forward_speed"]
+        track = xp.abs(speed - metrics["tracking"]) if self.tracks else speed * 0.0
         d = xp.where(done, 1.0, 0.0)
         parts = dict(terms=stacked, reward=reward, done=done, time_out=time_out, terminated=terminated, invalid=invalid,
                      ep_reward=ep_reward * d, ep_length=length * d, ep_terms=ep_terms * d[:, None],
@@ -267,30 +252,3 @@ def episode_reset(task: Task, xp, engine: Engine, es, u):
     obs = task.observe(xp, engine.state(es), ts.commands, u)
     return es, ts, obs, engine.env_factors(es)
 
-
-class _DefaultObservation:
-    """legged_gym's observation until the spec compiler provides ``Compiled.observe`` (transitional)."""
-
-    def __init__(self, compiled):
-        nc = len(compiled.spec.commands)
-        self.observation_layout = (("projected_gravity", 3, 1.0, 0.05), ("base_ang_vel", 3, 0.25, 0.2),
-                                   *((f"commands.{c}", 1, 1.0, 0.0) for c in compiled.spec.commands),
-                                   ("dof_pos", 12, 1.0, 0.01), ("dof_vel", 12, 0.05, 1.5), ("actions", 12, 1.0, 0.0))
-        self.observation_noise = [n * sc for _, size, sc, n in self.observation_layout for _ in range(size)]
-        self._nc = nc
-
-    def observe(self, s, commands):
-        xp = _namespace(s["base_height"])
-        cmd = [commands[c][:, None] for c in commands]
-        return xp.concatenate([s["projected_gravity"], s["base_ang_vel"] * 0.25, *cmd,
-                               s["dof_pos"] - s["default_dof_pos"], s["dof_vel"] * 0.05, s["actions"]], axis=-1)
-
-
-def _namespace(x):
-    if type(x).__module__.startswith("torch"):
-        import torch
-
-        return torch
-    import jax.numpy as jnp
-
-    return jnp
