@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 LEG_NAMES: tuple[str, ...] = ("FR", "FL", "RR", "RL")
-"""Per-foot fields (``foot_contact``, ``foot_height``) follow this order."""
+"""Per-foot fields (``foot_contact``, ``foot_height``, ``foot_vel`` rows, ...) follow this order."""
 
 JOINT_KINDS: tuple[str, ...] = ("hip", "thigh", "calf")
 
@@ -83,7 +83,7 @@ class Field:
 
     name: str
     shape: tuple[int, ...]
-    axis: str  # "xyz" | "wxyz" | "joint" | "leg" | "scalar"
+    axis: str  # "xyz" | "wxyz" | "joint" | "leg" | "scalar" | "leg_xyz" (rows per leg, then x, y, z)
     frame: str
     unit: str
     doc: str
@@ -105,6 +105,16 @@ _FIELDS: tuple[Field, ...] = (
     Field("foot_contact", (4,), "leg", "-", "bool as 0/1",
           "1 where the foot sphere is within 0.5 mm of the terrain under it (geometric, every backend)."),
     Field("foot_height", (4,), "leg", "world", "m", "Foot sphere centre height above the terrain under it."),
+    Field("foot_vel", (4, 3), "leg_xyz", "world", "m/s",
+          "Foot sphere centre linear velocity (world frame), from the trunk velocities and J(q) qd."),
+    Field("foot_air_time", (4,), "leg", "-", "s",
+          "Time since the foot was last in contact (or the reset); on the touchdown step the flight just "
+          "ended; 0 while it stays in contact (legged_gym's feet_air_time as read at first contact)."),
+    Field("foot_first_contact", (4,), "leg", "-", "bool as 0/1",
+          "1 on the policy step a foot touches down (in contact now, in the air on the previous step)."),
+    Field("episode_time", (), "scalar", "-", "s", "Seconds since the env's last reset (control.dt per policy step)."),
+    Field("last_dof_vel", (12,), "joint", "joint", "rad/s",
+          "Joint velocities of the previous policy step (0 after a reset, as in legged_gym)."),
     Field("undesired_contacts", (), "scalar", "-", "count",
           "Thigh, calf and trunk bodies with a probe point at the terrain (geometric, see backends._common)."),
     Field("terrain_level", (), "scalar", "-", "level", "Curriculum level of the env (0 on a plane)."),
@@ -113,6 +123,11 @@ _FIELDS: tuple[Field, ...] = (
 
 FIELDS: dict[str, Field] = {f.name: f for f in _FIELDS}
 """Every state field by name.  Backends must return exactly these keys."""
+
+GAIT_FIELDS: tuple[str, ...] = ("episode_time", "foot_air_time", "foot_first_contact", "last_dof_vel")
+"""The fields with a memory of earlier steps: each backend carries them, clears them on reset and advances
+them once per policy step (``rewardspec.backends._common.advance_gait``); setting a root/joint state
+leaves them as they are."""
 
 GRAVITY = 9.81
 

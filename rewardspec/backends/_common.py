@@ -13,6 +13,12 @@ Contacts are geometric, identical in every engine (documented in the schema):
 * ``undesired_contacts`` = number of bodies among trunk, 4 thighs, 4 calves with
   a probe point (trunk box corners; thigh centre and knee; calf centre) within
   its radius + ``CONTACT_TOL`` of the terrain under that point.
+
+The gait fields (``episode_time``, ``foot_air_time``, ``foot_first_contact``,
+``last_dof_vel``) are the only schema fields with a memory: each backend stores
+a :class:`Gait`, sets it to :func:`gait_reset` in ``reset`` and advances it once
+per policy step with :func:`advance_gait`, after the physics, on the new
+:func:`foot_contact`.
 """
 
 from __future__ import annotations
@@ -24,9 +30,19 @@ import numpy as np
 
 from rewardspec import terrain as terrain_geometry
 from rewardspec.robot import a1
-from rewardspec.robot.kinematics import const, leg_points_local, quat_rotate, quat_rotate_inverse, quat_to_mat, to_world
+from rewardspec.robot.kinematics import (
+    const,
+    cross,
+    foot_positions_local,
+    foot_velocities_local,
+    leg_points_local,
+    quat_rotate,
+    quat_rotate_inverse,
+    quat_to_mat,
+    to_world,
+)
 from rewardspec.robot.spawn import STANCE_BAND, spawn_pose
-from rewardspec.state import ENV_FACTOR_NAMES, JOINT_NAMES, NUM_ENV_FACTORS
+from rewardspec.state import ENV_FACTOR_NAMES, JOINT_NAMES, NUM_ENV_FACTORS, NUM_JOINTS, NUM_LEGS
 
 FRICTION = ENV_FACTOR_NAMES.index("friction")
 PAYLOAD = ENV_FACTOR_NAMES.index("payload")
@@ -47,11 +63,15 @@ __all__ = [
     "MOTOR_STRENGTH",
     "PAYLOAD",
     "STANCE_BAND",
+    "Gait",
     "InitState",
+    "advance_gait",
     "canonical_state",
     "check_control",
     "check_randomization",
     "curriculum_update",
+    "foot_contact",
+    "gait_reset",
     "nonfinite_envs",
     "pd_gains",
     "pd_targets",
@@ -246,6 +266,65 @@ def nonfinite_envs(qpos: np.ndarray, qvel: np.ndarray, limit: float = EXPLODE_QV
     return ~ok
 
 
+# --------------------------------------------------------------------------- gait memory
+
+
+class Gait(NamedTuple):
+    """The carried schema fields, batched ``(N, ...)`` float32 arrays of one ``xp``; names are the schema's."""
+
+    episode_time: object  # (N,) seconds since the env's last reset
+    foot_air_time: object  # (N, 4) seconds since the foot's last contact (or the reset); the flight on touchdown
+    foot_first_contact: object  # (N, 4) 1.0 on the step a foot touches down
+    last_dof_vel: object  # (N, 12) joint velocities at the start of this policy step
+
+
+def gait_reset(xp, like, n: int | None = None) -> Gait:
+    """The gait of fresh envs: every field 0, with the dtype (and device) of ``like``.
+
+    ``n`` envs (batched), or one env (``n=None``, as MJX's per-env reset builds it).
+    ``last_dof_vel`` is 0, as legged_gym resets it; the spec's spawns are at rest,
+    so this is also the reset state's ``dof_vel``.
+    """
+    lead = () if n is None else (n,)
+
+    def zeros(*shape):
+        if xp.__name__ == "torch":
+            return xp.zeros(lead + shape, dtype=like.dtype, device=like.device)
+        return xp.zeros(lead + shape, dtype=like.dtype)
+
+    return Gait(zeros(), zeros(NUM_LEGS), zeros(NUM_LEGS), zeros(NUM_JOINTS))
+
+
+def advance_gait(xp, prev: Gait, foot_contact, dof_vel, dt: float) -> Gait:
+    """The gait after one policy step of ``dt`` seconds (``control.dt``), any batch shape.
+
+    ``foot_contact`` ``(..., 4)`` (0/1) is the contact after this step's physics;
+    ``dof_vel`` ``(..., 12)`` the joint velocities at its start (the previous
+    step's).  A foot was in the air on the previous step when its air time is
+    positive and it did not just touch down; the reset counts as a contact (as
+    in legged_gym, whose air time starts at 0).  Then, per foot:
+
+    * in the air now: ``air = (previous air time if it was in the air, else 0) + dt``;
+    * touching down (in contact now, in the air before): ``first_contact = 1`` and
+      ``air`` = that same sum, the length of the flight just ended;
+    * staying in contact: ``air = 0``, ``first_contact = 0``.
+
+    The flight is counted from the last step the foot was seen in contact, as
+    legged_gym's ``feet_air_time`` is (it adds ``dt`` before reading it at first
+    contact): a foot seen in the air for ``k`` steps lands with ``(k + 1) * dt``.
+    """
+    was_in_air = (prev.foot_air_time > 0.0) & (prev.foot_first_contact < 0.5)
+    zero = prev.foot_air_time * 0.0
+    flight = xp.where(was_in_air, prev.foot_air_time, zero) + dt  # time since the last contact sample
+    touching = foot_contact > 0.5
+    return Gait(
+        episode_time=prev.episode_time + dt,
+        foot_air_time=xp.where(touching & ~was_in_air, zero, flight),
+        foot_first_contact=xp.where(touching & was_in_air, zero + 1.0, zero),
+        last_dof_vel=dof_vel,
+    )
+
+
 # --------------------------------------------------------------------------- derived state
 
 
@@ -262,6 +341,18 @@ def _trunk_corners() -> tuple[tuple[float, float, float], ...]:
 _THIGH_PTS, _CALF_PTS, _RADII = a1.THIGH_PROBE_POINTS, a1.CALF_PROBE_POINTS, a1.PROBE_RADII
 
 
+def _touching(xp, gap):
+    """0/1 where a probe's clearance ``gap`` (height above the terrain minus its radius) is under ``CONTACT_TOL``."""
+    zero = gap * 0.0
+    return xp.where(gap < a1.CONTACT_TOL, zero + 1.0, zero)
+
+
+def foot_contact(xp, terrain, base_pos, base_quat, dof_pos):
+    """The ``foot_contact`` field ``(N, 4)`` alone (feet only: what a backend's step advances the gait on)."""
+    feet = to_world(xp, base_pos, base_quat, foot_positions_local(xp, dof_pos))
+    return _touching(xp, _height_above(xp, feet, terrain) - a1.FOOT_RADIUS)
+
+
 def canonical_state(
     xp,
     terrain,
@@ -276,11 +367,16 @@ def canonical_state(
     torques,
     actions,
     last_actions,
+    gait: Gait,
 ):
     """Every :data:`rewardspec.state.FIELDS` entry from the raw root/joint state (float32 arrays in, same out).
 
     ``base_pos`` is relative to the env origin (the terrain's frame); the
-    velocities are already in the body frame; joint arrays are canonical order.
+    velocities are already in the body frame; joint arrays are canonical order;
+    ``gait`` is the backend's carried :class:`Gait`.  ``foot_vel`` is the
+    rigid-body velocity of the foot centre ``p`` (trunk frame):
+    ``R (v_body + w_body x p + J(q) qd)``, with ``J(q) qd`` from
+    :func:`~rewardspec.robot.kinematics.foot_velocities_local`.
     """
     n = base_pos.shape[0]
     legs = leg_points_local(xp, dof_pos, _THIGH_PTS, _CALF_PTS)  # (N, 4, P, 3): foot, knee, thigh.., calf..
@@ -304,6 +400,10 @@ def canonical_state(
         + xp.where(trunk, one, zero)
     )
     foot_height = heights[:, 0 : 4 * p : p]
+    feet = legs[..., 0, :]  # (N, 4, 3) foot centres, trunk frame
+    foot_vel_body = base_lin_vel[:, None, :] + cross(xp, base_ang_vel[:, None, :], feet)
+    foot_vel_body = foot_vel_body + foot_velocities_local(xp, dof_pos, dof_vel)
+    foot_vel = xp.matmul(foot_vel_body, xp.swapaxes(rot, -1, -2))  # body -> world, (N, 4, 3)
 
     return {
         "base_pos": base_pos,
@@ -318,11 +418,13 @@ def canonical_state(
         "torques": torques,
         "actions": actions,
         "last_actions": last_actions,
-        "foot_contact": xp.where(gap[..., 0] < tol, one[:, None], zero[:, None]),
+        "foot_contact": _touching(xp, gap[..., 0]),
         "foot_height": foot_height,
+        "foot_vel": foot_vel,
         "undesired_contacts": undesired,
         "terrain_level": terrain_geometry.level_at(xp, base_pos[:, 0], base_pos[:, 1], terrain),
         "height_interval": zero + terrain_geometry.height_interval(terrain),
+        **gait._asdict(),
     }
 
 

@@ -147,6 +147,32 @@ def foot_positions_local(xp, dof_pos):
     return leg_points_local(xp, dof_pos)[..., 0, :]
 
 
+def foot_velocities_local(xp, dof_pos, dof_vel):
+    """Foot sphere centre velocities relative to the trunk, in the trunk frame, ``(..., 4, 3)``: ``J(q) qd``.
+
+    The time derivative of :func:`foot_positions_local`, written out along the
+    chain: a joint turning at ``w`` about its axis ``e`` moves every point ``r``
+    it carries (``r`` relative to the joint) at ``w * (e x r)``.  In the hip frame
+    the foot is ``f = thigh + Ry(qt) knee + Ry(qt + qc) foot``, so
+    ``df = qt' * ey x Ry(qt) knee + (qt' + qc') * ey x Ry(qt + qc) foot``; the
+    hip turns all of it: ``v = Rx(qh) df + qh' * ex x Rx(qh) f``.
+    """
+    shape = tuple(dof_pos.shape[:-1]) + (len(LEG_NAMES), 3)
+    q, qd = dof_pos.reshape(shape), dof_vel.reshape(shape)[..., None]  # qd: (..., 4, 3, 1)
+    w_hip, w_thigh, w_calf = qd[..., 0:1, :], qd[..., 1:2, :], qd[..., 2:3, :]  # (..., 4, 1, 1) joint rates
+    ch, sh = xp.cos(q[..., 0:1]), xp.sin(q[..., 0:1])  # (..., 4, 1): broadcast over the one point
+    ct, st = xp.cos(q[..., 1:2]), xp.sin(q[..., 1:2])
+    cc, sc = xp.cos(q[..., 1:2] + q[..., 2:3]), xp.sin(q[..., 1:2] + q[..., 2:3])
+    knee_in_thigh, foot_in_calf, thigh_origin, _ = (const(xp, dof_pos, t) for t in _leg_tables((), ()))
+    knee = _rot_y(xp, ct, st, knee_in_thigh)  # knee relative to the thigh joint (hip frame), (..., 4, 1, 3)
+    foot = _rot_y(xp, cc, sc, foot_in_calf)  # foot relative to the knee (hip frame)
+    ey, ex = const(xp, dof_pos, (0.0, 1.0, 0.0)), const(xp, dof_pos, (1.0, 0.0, 0.0))
+    d_foot = w_thigh * cross(xp, ey, knee) + (w_thigh + w_calf) * cross(xp, ey, foot)
+    in_hip = thigh_origin + knee + foot  # the foot relative to the hip joint (hip frame)
+    v = _rot_x(xp, ch, sh, d_foot) + w_hip * cross(xp, ex, _rot_x(xp, ch, sh, in_hip))
+    return v[..., 0, :]
+
+
 def to_world(xp, base_pos, base_quat, points_local, rot=None):
     """Trunk-frame points ``(..., K, 3)`` to world (env-origin) coordinates.
 

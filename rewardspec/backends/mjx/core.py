@@ -19,7 +19,9 @@ Randomised model fields (friction, trunk mass, CoM) are rebuilt per env from
 which is ``vmap`` over a batched model with ``in_axes`` on those fields.
 Motor strength and Kp/Kd factors are read from ``env_factors`` by the PD law.
 Derived fields (heights, contacts, levels) come from the shared closed-form
-formulas of :func:`rewardspec.backends._common.canonical_state`.
+formulas of :func:`rewardspec.backends._common.canonical_state`; the gait fields
+are carried in ``state.gait`` and advanced in ``step_one`` by
+:func:`rewardspec.backends._common.advance_gait` (zero in a fresh env).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ class MjxEnvState(NamedTuple):
     rng: Any  # (2,) uint32 PRNG key of this env
     step_count: Any  # () int32 policy steps since the last reset (drives random pushes)
     nonfinite: Any  # () int32 resets of this env caused by a non-finite or exploding state
+    gait: Any  # _common.Gait of float32 leaves: episode time, foot air time / first contact, last joint speeds
 
 
 def _first(tree):
@@ -104,6 +107,7 @@ class MjxCore:
             rng=rng,
             step_count=jnp.zeros((), jnp.int32),
             nonfinite=jnp.asarray(nonfinite, jnp.int32),
+            gait=_common.gait_reset(jnp, zeros),
         )
 
     def root_to_q(self, pos, quat, lin_vel_world, ang_vel_world, dof_pos, dof_vel):
@@ -148,6 +152,7 @@ class MjxCore:
             v = data.qvel[lay.root_v : lay.root_v + 2]
             data = data.replace(qvel=data.qvel.at[lay.root_v : lay.root_v + 2].set(jnp.where(due, kick, v)))
         batch = _add_batch((a, self.default_dof_pos, state.env_factors))
+        dof_vel_before = data.qvel[lay.qvel_idx]
 
         def physics(d, _):
             q, qd = d.qpos[lay.qpos_idx][None], d.qvel[lay.qvel_idx][None]
@@ -156,9 +161,14 @@ class MjxCore:
             return mjx.step(m, d), tau
 
         data, taus = jax.lax.scan(physics, data, None, length=int(ctrl.decimation))
+        pos, quat = data.qpos[lay.root_q : lay.root_q + 3], data.qpos[lay.root_q + 3 : lay.root_q + 7]
+        feet = _common.foot_contact(jnp, self.terrain, pos[None], (quat / jnp.linalg.norm(quat))[None],
+                                    data.qpos[lay.qpos_idx][None])[0]  # fmt: skip
+        gait = _common.advance_gait(jnp, state.gait, feet, dof_vel_before, ctrl.dt)
         return state._replace(
-            data=data, actions=a, last_actions=state.actions, torques=taus[-1], rng=rng, step_count=state.step_count + 1
-        )
+            data=data, actions=a, last_actions=state.actions, torques=taus[-1], rng=rng,
+            step_count=state.step_count + 1, gait=gait,
+        )  # fmt: skip
 
     def observe_one(self, state: MjxEnvState) -> dict:
         """The schema fields of one env (no env axis)."""
@@ -233,6 +243,7 @@ class MjxCore:
             torques=state.torques,
             actions=state.actions,
             last_actions=state.last_actions,
+            gait=state.gait,
         )
 
     def functional(self):

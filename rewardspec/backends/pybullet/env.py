@@ -9,7 +9,9 @@ env's targets and effective gains, ``decimation`` x ``stepSimulation`` (PyBullet
 converts PyBullet's inertial-frame base to the trunk link frame (:mod:`.frames`)
 and derives every schema field with :func:`~rewardspec.backends._common.canonical_state`
 (geometric contacts, the same formulas as the MuJoCo backends), as float32
-torch tensors cached until the next ``step``/``reset``/``set_*``.
+torch tensors cached until the next ``step``/``reset``/``set_*``.  ``step`` also
+advances the gait fields (:func:`~rewardspec.backends._common.advance_gait`, float32)
+on the feet's new contacts.
 
 PyBullet's own foot positions and contact forces stay available for checks:
 :meth:`PyBulletBackend.engine_feet`.
@@ -86,6 +88,7 @@ class PyBulletBackend:
         n, j = self.num_envs, schema.NUM_JOINTS
         self._q, self._qd = np.zeros((n, j)), np.zeros((n, j))
         self._torques, self._actions, self._last_actions = np.zeros((n, j)), np.zeros((n, j)), np.zeros((n, j))
+        self._gait = _common.gait_reset(np, np.zeros(1, np.float32), n)  # float32, like the other backends' gait
         self._factors = np.ones((n, schema.NUM_ENV_FACTORS))  # drawn by reset() below
         self._inertial_pos = np.zeros((n, 3))
         self._inertial_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
@@ -173,9 +176,8 @@ class PyBulletBackend:
         init = _common.sample_init_state(self._rng, spec.init, spec.terrain, levels)
         self.set_root_state(init.pos, init.quat, init.lin_vel, init.ang_vel, env_ids=ids)
         self.set_dof_state(init.dof_pos, init.dof_vel, env_ids=ids)
-        self._torques[ids] = 0.0
-        self._actions[ids] = 0.0
-        self._last_actions[ids] = 0.0
+        for buf in (self._torques, self._actions, self._last_actions, *self._gait):
+            buf[ids] = 0.0
 
     def step(self, actions) -> None:
         """Apply ``actions`` (N, 12) as PD targets around the default pose for ``decimation`` physics steps.
@@ -190,6 +192,7 @@ class PyBulletBackend:
         kp, kd = _common.pd_gains(ctrl, self._factors)
         target = _common.pd_targets(np, a, self._q0, ctrl)
         limit = float(ctrl.torque_limit)
+        dof_vel_before = self._qd.astype(np.float32)
         q, qd, q_last, qd_last, bases = self._group.step(
             self._q, self._qd, target, kp, kd, *self._joint_range, limit, int(ctrl.decimation)
         )
@@ -199,6 +202,9 @@ class PyBulletBackend:
         self._actions = np.clip(a, -ctrl.clip_actions, ctrl.clip_actions)
         self._invalidate()
         self._raw = bases  # reused by state() unless an env is reset
+        pos, quat, _, _ = self._read_bases()
+        contact = _common.foot_contact(np, self.spec.terrain, pos, quat, self._q)
+        self._gait = _common.advance_gait(np, self._gait, contact.astype(np.float32), dof_vel_before, ctrl.dt)
         self._reset_exploded()
 
     def _reset_exploded(self) -> None:
@@ -251,6 +257,7 @@ class PyBulletBackend:
                 torques=self._torques,
                 actions=self._actions,
                 last_actions=self._last_actions,
+                gait=self._gait,
             )
             self._cache = {  # fresh float32 copies: callers may write to them
                 k: self._torch.from_numpy(np.array(v, dtype=np.float32)).to(self.device) for k, v in fields.items()

@@ -18,7 +18,9 @@ Design (fast and exact):
   offset, PD gains); one shared model when the spec randomises none of them.
 * ``torques`` (the last physics step's) are recomputed from the state before
   that step with the same law; derived fields come from
-  :func:`rewardspec.backends._common.canonical_state`, the code every backend uses.
+  :func:`rewardspec.backends._common.canonical_state`, the code every backend uses;
+  the gait fields are a float32 :class:`~rewardspec.backends._common.Gait`
+  advanced by :func:`~rewardspec.backends._common.advance_gait` in ``step``.
 
 Threads: ``REWARDSPEC_MUJOCO_THREADS`` (default ``min(cpus, num_envs // 16)``; 0 = caller thread).
 """
@@ -144,6 +146,7 @@ class TorchMujocoBackend:
         self._kp_eff = np.zeros((n, NUM_JOINTS))
         self._kd_eff = np.zeros((n, NUM_JOINTS))
         self._steps = np.zeros(n, dtype=np.int64)
+        self._gait = C.gait_reset(np, self._q0_32, n)  # float32 numpy, like the other backends' gait
         push_s = self._rand.push_interval_s
         self._push_every = int(round(push_s / spec.control.dt)) if push_s > 0 and self._rand.push_vel > 0 else 0
         self._spawn_level = C.sample_spawn_levels(self._rng, spec.terrain, n)
@@ -238,7 +241,7 @@ class TorchMujocoBackend:
         self._write_root(ids, s.pos, s.quat, s.lin_vel, s.ang_vel)
         self._qpos[_rows_cols(ids, self._qi)] = s.dof_pos
         self._qvel[_rows_cols(ids, self._vi)] = s.dof_vel
-        for buf in (self._actions, self._last_actions, self._torques):
+        for buf in (self._actions, self._last_actions, self._torques, *self._gait):
             buf[ids] = 0.0
         self._steps[ids] = 0
 
@@ -273,6 +276,7 @@ class TorchMujocoBackend:
         if not np.isfinite(a).all():  # a NaN action never reaches the physics
             np.nan_to_num(self._actions, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
         self._push()
+        dof_vel_before = self._qvel[:, self._vi].astype(np.float32)
         target = C.pd_targets(np, self._actions, self._q0, self._control)
         dec = self._ctrl.shape[1]
         self._ctrl[:, :, self._ai] = target[:, None, :]  # PD targets, held for the policy step
@@ -288,6 +292,9 @@ class TorchMujocoBackend:
         )
         self._state[:] = self._out[:, -1]
         self._steps += 1
+        qpos = self._qpos.astype(np.float32)  # the float32 state that state() reads
+        contact = C.foot_contact(np, self._terrain, qpos[:, 0:3], qpos[:, 3:7], qpos[:, self._qi])
+        self._gait = C.advance_gait(np, self._gait, contact, dof_vel_before, self._control.dt)
         bad = C.nonfinite_envs(self._qpos, self._qvel)
         if bad.any():
             ids = np.nonzero(bad)[0]
@@ -325,6 +332,7 @@ class TorchMujocoBackend:
             torques=self._torques.astype(np.float32),
             actions=self._actions.astype(np.float32),
             last_actions=self._last_actions.astype(np.float32),
+            gait=C.Gait(*(g.copy() for g in self._gait)),
         )
         out = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in out.items()}
         return out if self.device.type == "cpu" else {k: v.to(self.device) for k, v in out.items()}
