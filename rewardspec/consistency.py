@@ -5,11 +5,13 @@ backend (``torch_mujoco``, MuJoCo on the CPU in float64, when it is selected):
 
 1. ``state``: the same random root/joint states (random orientations, the
    spec's init pose among them) set in every backend give the same schema
-   fields.  Asserted: MJX <= 1e-5; PyBullet <= 1e-4 on every field (the issue's
+   fields (all but :data:`HISTORY`, which a set state does not determine).
+   Asserted: MJX <= 1e-5; PyBullet <= 1e-4 on every field (the issue's
    kinematic fields -- projected gravity, body-frame velocities, foot heights --
    and the rest, which are the same kinematics).
 2. ``rewards``: the spec's compiled per-term rewards (torch target, and the jax
-   target too) on those states agree, relative error ``|a - b| / max(1, |b|)``.
+   target too) on those states, with the same random :data:`HISTORY` values,
+   agree, relative error ``|a - b| / max(1, |b|)``.
 3. ``rollout``: 1 s from the spec's init pose (no noise, nominal env factors;
    on ``pit_stairs`` standing on ring 2) under the same open-loop PD targets.  MJX vs MuJoCo is asserted within
    :data:`ROLLOUT_TOL`; PyBullet's divergence is measured and reported only
@@ -35,7 +37,9 @@ from rewardspec import state as schema
 
 DEFAULT_BACKENDS = ("mjx", "torch_mujoco", "pybullet")
 REFERENCE_ORDER = ("torch_mujoco", "mjx", "pybullet")
-CONTROL_HISTORY = ("torques", "actions", "last_actions")  # not part of a set state: skipped in check 1
+HISTORY = ("torques", "actions", "last_actions", *schema.GAIT_FIELDS)
+"""Fields that remember earlier steps, not part of a set state: skipped in check 1, drawn at random for check 2,
+compared in check 3's rollout."""
 CONTACT_FORCE_N = 1.0  # an engine contact counts when its normal force exceeds this (the schema's threshold)
 
 STATE_TOL = {"mjx": 1e-5, "pybullet": 1e-4, "torch_mujoco": 1e-5}
@@ -56,9 +60,16 @@ ROLLOUT_TOL = {
     "base_lin_vel": 1e-2,
     "base_ang_vel": 1e-1,
     "dof_vel": 1e-1,
+    "last_dof_vel": 1e-1,
+    "foot_vel": 5e-2,
+    "episode_time": 1e-6,
 }
 """Check 3, MJX vs MuJoCo CPU: max abs error over the 1 s rollout (float32 MJX vs float64 MuJoCo; measured
-on the CPU, plain.yaml: ~2e-6 on poses, 3e-5 on joints, 2e-3 rad/s on joint speeds)."""
+on the CPU, plain.yaml: ~2e-6 on poses, 3e-5 on joints, 2e-3 rad/s on joint speeds, 5e-4 m/s on foot speeds).
+``episode_time`` is the same float32 sum of ``dt`` in every backend.  ``foot_contact`` and what is counted from
+it (``foot_first_contact``, ``foot_air_time``) are measured, not asserted: they step at the 0.5 mm contact
+threshold, so foot heights a few micrometres apart can flip a contact for one step and move an air time by a
+whole flight (MJX vs MuJoCo on plain.yaml: 0 on all three)."""
 
 ROLLOUT_ASSERTED = {"mjx"}  # backends whose rollout is asserted against the reference (PyBullet: reported)
 
@@ -144,7 +155,7 @@ def check_state(backends: dict, reference: str, states: dict) -> tuple[dict, dic
     out = {}
     for name, b in backends.items():
         set_state(b, states)
-        out[name] = {k: to_numpy(v) for k, v in b.state().items() if k not in CONTROL_HISTORY}
+        out[name] = {k: to_numpy(v) for k, v in b.state().items() if k not in HISTORY}
     return _compare(out, reference, STATE_TOL, field_error), out
 
 
@@ -156,10 +167,11 @@ def check_rewards(spec, numpy_states: dict, reference: str, rng: np.random.Gener
 
     n = next(iter(numpy_states.values()))["base_pos"].shape[0]
     commands = {k: rng.uniform(*c.range, n) for k, c in spec.commands.items()}
+    history = {k: rng.uniform(0.0, 1.0, (n, *schema.FIELDS[k].shape)) for k in HISTORY}  # one draw for all
     targets = {"torch": rewardspec.compile(spec, target="torch"), "jax": rewardspec.compile(spec, target="jax")}
     results = {}
     for name, st in numpy_states.items():
-        full = {**st, **{k: np.zeros((n, 12)) for k in CONTROL_HISTORY}}
+        full = {**st, **history}
         for target, fns in targets.items():
             if target == "torch":
                 conv = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in full.items()}

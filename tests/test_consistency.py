@@ -10,6 +10,7 @@ import pytest
 
 import rewardspec
 from rewardspec import consistency
+from rewardspec import state as schema
 from rewardspec.backends import make
 
 SPEC = str(Path(__file__).resolve().parents[1] / "specs" / "plain.yaml")
@@ -49,8 +50,9 @@ def test_same_state_gives_the_same_fields(state_check, name):
     limit = consistency.STATE_TOL[name]
     for field, row in table[name].items():
         assert row["err"] <= limit, f"{name} {field}: {row['err']:.2e} > {limit:.0e}"
-    for field in ("projected_gravity", "base_lin_vel", "base_ang_vel", "foot_height"):  # the kinematic set
+    for field in ("projected_gravity", "base_lin_vel", "base_ang_vel", "foot_height", "foot_vel"):  # kinematic set
         assert field in table[name]
+    assert not set(schema.GAIT_FIELDS) & set(table[name])  # carried, not set: compared in the rollout
 
 
 def test_random_states_include_the_init_pose_and_many_orientations(spec):
@@ -75,6 +77,8 @@ def test_mjx_rollout_stays_with_mujoco(rollout):
     for field, limit in consistency.ROLLOUT_TOL.items():
         assert rows[field]["err"] <= limit, f"mjx rollout {field}: {rows[field]['err']:.2e} > {limit:.0e}"
     assert rollout["runs"]["mjx"]["steps"] == 50
+    for field in ("foot_contact", "foot_first_contact", "foot_air_time"):  # measured: equal on this rollout
+        assert rows[field]["tol"] is None and rows[field]["err"] == 0.0, field
 
 
 def test_pybullet_rollout_divergence_is_measured_not_asserted(rollout):
