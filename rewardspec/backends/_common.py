@@ -341,16 +341,15 @@ def _trunk_corners() -> tuple[tuple[float, float, float], ...]:
 _THIGH_PTS, _CALF_PTS, _RADII = a1.THIGH_PROBE_POINTS, a1.CALF_PROBE_POINTS, a1.PROBE_RADII
 
 
-def _touching(xp, gap):
-    """0/1 where a probe's clearance ``gap`` (height above the terrain minus its radius) is under ``CONTACT_TOL``."""
+def foot_contact(xp, terrain, base_pos, base_quat, dof_pos):
+    """The ``foot_contact`` field ``(N, 4)``: 1.0 where the foot sphere is within ``CONTACT_TOL`` of the terrain.
+
+    Feet only, so a backend's ``step`` can advance the gait on it cheaply; ``canonical_state`` reports the same call.
+    """
+    feet = to_world(xp, base_pos, base_quat, foot_positions_local(xp, dof_pos))
+    gap = _height_above(xp, feet, terrain) - a1.FOOT_RADIUS
     zero = gap * 0.0
     return xp.where(gap < a1.CONTACT_TOL, zero + 1.0, zero)
-
-
-def foot_contact(xp, terrain, base_pos, base_quat, dof_pos):
-    """The ``foot_contact`` field ``(N, 4)`` alone (feet only: what a backend's step advances the gait on)."""
-    feet = to_world(xp, base_pos, base_quat, foot_positions_local(xp, dof_pos))
-    return _touching(xp, _height_above(xp, feet, terrain) - a1.FOOT_RADIUS)
 
 
 def canonical_state(
@@ -418,7 +417,7 @@ def canonical_state(
         "torques": torques,
         "actions": actions,
         "last_actions": last_actions,
-        "foot_contact": _touching(xp, gap[..., 0]),
+        "foot_contact": foot_contact(xp, terrain, base_pos, base_quat, dof_pos),  # what the gait advanced on
         "foot_height": foot_height,
         "foot_vel": foot_vel,
         "undesired_contacts": undesired,
