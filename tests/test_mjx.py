@@ -306,6 +306,8 @@ def test_nonfinite_state_is_reset_and_counted(backend):
     backend.step(np.zeros((N, 12), np.float32))
     assert backend.num_nonfinite_resets == count + 1
     assert int(backend.env_state.nonfinite[2]) >= 1 and int(backend.env_state.step_count[2]) == 0
+    dt = backend.spec.control.dt  # the re-spawned env starts a new episode
+    np.testing.assert_allclose(np.asarray(backend.state()["episode_time"]), [dt, dt, 0.0, dt], rtol=1e-6)
     assert all(np.isfinite(np.asarray(v)).all() for v in backend.state().values())
     # an exploding (finite but huge) velocity counts too
     backend.set_dof_state(np.asarray(backend.state()["dof_pos"]), np.full((N, 12), 5e3))
@@ -384,6 +386,7 @@ def test_functional_core_is_pure_and_matches_the_stateful_backend(backend):
 def test_jax_reset_draws_fresh_envs_in_jit(backend):
     """The in-jit reset (used for auto-resets and fused trainers) spawns at the init pose with new factors."""
     backend.reset()
+    backend.step(np.zeros((N, 12), np.float32))  # carried fields that a reset must clear
     reset_fn = jax.jit(backend.functional()[0])
     st = backend.env_state
     mask = jnp.array([True, False, True, False])
@@ -393,6 +396,9 @@ def test_jax_reset_draws_fresh_envs_in_jit(backend):
     np.testing.assert_array_equal(np.asarray(new.data.qpos)[[1, 3]], np.asarray(st.data.qpos)[[1, 3]])
     assert not np.allclose(np.asarray(new.env_factors)[[0, 2]], np.asarray(st.env_factors)[[0, 2]])
     assert not np.array_equal(np.asarray(new.rng)[[0, 2]], np.asarray(st.rng)[[0, 2]])
+    for fresh, old in zip(new.gait, st.gait, strict=True):  # carried fields cleared where masked, kept elsewhere
+        assert not np.asarray(fresh)[[0, 2]].any()
+        np.testing.assert_array_equal(np.asarray(fresh)[[1, 3]], np.asarray(old)[[1, 3]])
     # the stateful reset with sampler="jax" (the GPU default) runs the same in-jit draws by mask
     backend.sampler = "jax"
     try:

@@ -246,6 +246,9 @@ def test_exploding_and_nonfinite_envs_are_reset_and_counted(quad):
     st = quad.state()
     _check_schema(st, 4)
     assert st["dof_vel"].abs().max() < 100
+    dt = quad.spec.control.dt  # the reset envs start a new episode, their carried fields cleared
+    np.testing.assert_allclose(st["episode_time"].numpy(), [dt, 0.0, dt, 0.0])
+    assert not st["last_dof_vel"][1].any()  # not the 5e3 rad/s it started the step with
 
 
 def test_pushes_kick_the_trunk_sideways():
