@@ -341,15 +341,19 @@ def _trunk_corners() -> tuple[tuple[float, float, float], ...]:
 _THIGH_PTS, _CALF_PTS, _RADII = a1.THIGH_PROBE_POINTS, a1.CALF_PROBE_POINTS, a1.PROBE_RADII
 
 
-def foot_contact(xp, terrain, base_pos, base_quat, dof_pos):
-    """The ``foot_contact`` field ``(N, 4)``: 1.0 where the foot sphere is within ``CONTACT_TOL`` of the terrain.
+def _touching(xp, foot_height):
+    """0/1 where a foot sphere centre ``foot_height`` above the terrain is within ``CONTACT_TOL`` of it."""
+    zero = foot_height * 0.0
+    return xp.where(foot_height - a1.FOOT_RADIUS < a1.CONTACT_TOL, zero + 1.0, zero)
 
-    Feet only, so a backend's ``step`` can advance the gait on it cheaply; ``canonical_state`` reports the same call.
+
+def foot_contact(xp, terrain, base_pos, base_quat, dof_pos):
+    """The ``foot_contact`` field ``(N, 4)`` alone, what a backend's ``step`` advances the gait on.
+
+    The feet only, but the same operations per foot as :func:`canonical_state`'s (so the same values).
     """
     feet = to_world(xp, base_pos, base_quat, foot_positions_local(xp, dof_pos))
-    gap = _height_above(xp, feet, terrain) - a1.FOOT_RADIUS
-    zero = gap * 0.0
-    return xp.where(gap < a1.CONTACT_TOL, zero + 1.0, zero)
+    return _touching(xp, _height_above(xp, feet, terrain))
 
 
 def canonical_state(
@@ -417,7 +421,7 @@ def canonical_state(
         "torques": torques,
         "actions": actions,
         "last_actions": last_actions,
-        "foot_contact": foot_contact(xp, terrain, base_pos, base_quat, dof_pos),  # what the gait advanced on
+        "foot_contact": _touching(xp, foot_height),
         "foot_height": foot_height,
         "foot_vel": foot_vel,
         "undesired_contacts": undesired,
