@@ -97,6 +97,30 @@ def test_advance_gait_is_the_hand_rule_in_every_array_module():
             np.testing.assert_array_equal(got[3], dof_vel[k])
 
 
+def test_the_steps_foot_contact_is_the_reported_one_at_the_threshold():
+    """What a backend's step advances the gait on (_common.foot_contact) equals the state's foot_contact bit for bit,
+    even for feet placed within 1e-7 m of the contact threshold (numpy float32, as torch_mujoco computes both)."""
+    from rewardspec import terrain as terrain_geometry
+
+    pit = Terrain("pit_stairs")
+    rng = np.random.default_rng(2)
+    n = 4000
+    quat = rng.normal(size=(n, 4))
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    dof, pos = rng.uniform(-1, 1, (n, 12)), np.c_[rng.uniform(-3, 3, (n, 2)), np.zeros(n)]
+    feet = kinematics.to_world(np, pos, quat, kinematics.foot_positions_local(np, dof))[:, 0]  # FR feet
+    above = feet[:, 2] - terrain_geometry.height_at(np, feet[:, 0], feet[:, 1], pit)
+    pos[:, 2] = a1.FOOT_RADIUS + a1.CONTACT_TOL - above + rng.normal(size=n) * 1e-7  # FR feet at the threshold
+    pos, quat, dof = pos.astype(np.float32), quat.astype(np.float32), dof.astype(np.float32)
+    z = np.zeros((n, 12), np.float32)
+    reported = C.canonical_state(
+        np, pit, base_pos=pos, base_quat=quat, base_lin_vel=pos, base_ang_vel=pos, dof_pos=dof, dof_vel=z,
+        default_dof_pos=z, torques=z, actions=z, last_actions=z, gait=C.gait_reset(np, z, n),
+    )["foot_contact"]  # fmt: skip
+    assert 0.3 < reported[:, 0].mean() < 0.7  # the FR feet straddle the threshold
+    np.testing.assert_array_equal(C.foot_contact(np, pit, pos, quat, dof), reported)
+
+
 # ---------------------------------------------------------------------------- foot_vel, MuJoCo's reference
 
 
