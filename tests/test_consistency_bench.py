@@ -27,7 +27,8 @@ def test_measure_gives_env_and_raw_rates(bench, name):
     row = bench.measure(name, spec, batch=2, steps=3, repeats=1)
     assert row["backend"] == name and row["batch"] == 2
     assert row["env_steps_per_s"] > 0 and row["raw_steps_per_s"] > 0
-    assert row["ratio"] == pytest.approx(row["env_steps_per_s"] / row["raw_steps_per_s"], rel=1e-2)
+    ratio = row["env_steps_per_s"] / row["raw_steps_per_s"]  # the row rounds the ratio to 3 decimals
+    assert row["ratio"] == pytest.approx(ratio, rel=1e-2, abs=5e-4)
     assert row["device"].startswith("cpu")
     json.dumps(row)  # one machine-readable line
 
