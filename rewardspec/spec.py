@@ -25,6 +25,8 @@ class Control:
     action_scale: float = 0.25  # rad per unit action
     clip_actions: float = 100.0  # |a| clipped before scaling
     torque_limit: float = 33.5  # N*m, A1 motors (URDF effort limit)
+    solver_iterations: int = 100  # MuJoCo's Newton iterations per physics step (MJX and MuJoCo CPU alike)
+    ls_iterations: int = 8  # line-search iterations per Newton step (MuJoCo's own default is 50; see RESULTS)
 
     @property
     def dt(self) -> float:

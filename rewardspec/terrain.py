@@ -36,24 +36,6 @@ class Box(NamedTuple):
     level: int
 
 
-def check(terrain: Terrain) -> None:
-    """Raise ``ValueError`` (one line, naming the field) if ``terrain`` cannot be built."""
-    if terrain.type not in TERRAIN_TYPES:
-        raise ValueError(f"terrain.type must be one of {', '.join(TERRAIN_TYPES)}, got {terrain.type!r}")
-    if terrain.friction <= 0:
-        raise ValueError(f"terrain.friction must be > 0, got {terrain.friction}")
-    if terrain.type == "pit_stairs":
-        for name in ("step_height", "step_width", "pit_size"):
-            if not getattr(terrain, name) > 0:
-                raise ValueError(f"terrain.{name} must be > 0 for pit_stairs, got {getattr(terrain, name)}")
-        if int(terrain.num_levels) != terrain.num_levels or terrain.num_levels < 1:
-            raise ValueError(f"terrain.num_levels must be an integer >= 1, got {terrain.num_levels}")
-        if not 0 <= terrain.max_init_level <= terrain.num_levels:
-            raise ValueError(
-                f"terrain.max_init_level must be in [0, num_levels={terrain.num_levels}], got {terrain.max_init_level}"
-            )
-
-
 def num_levels(terrain: Terrain) -> int:
     """Highest level index (0 on a plane)."""
     return int(terrain.num_levels) if terrain.type == "pit_stairs" else 0

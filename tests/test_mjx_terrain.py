@@ -40,7 +40,7 @@ def test_spawn_level_is_writable_and_used_at_reset(pit):
     pit.reset()
     s = pit.state()
     np.testing.assert_array_equal(np.asarray(s["terrain_level"]), [0, 3, 7, 10])
-    assert pit.spawn_level.dtype == jnp.int32
+    assert pit.spawn_level.dtype == np.int64 and pit.env_state.spawn_level.dtype == jnp.int32
     # the in-jit reset (jax.random) spawns on the same rings
     new = jax.jit(pit.functional()[0])(pit.env_state, jnp.ones(N, bool))
     np.testing.assert_array_equal(np.asarray(pit.core.observe(new)["terrain_level"]), [0, 3, 7, 10])

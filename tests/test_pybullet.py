@@ -295,10 +295,10 @@ def test_env_factors_are_applied_to_the_engine(randomized):
 
 
 def test_spawn_on_the_curriculum_ring(randomized):
-    randomized.spawn_level[:] = torch.arange(randomized.num_envs) % 4
+    randomized.spawn_level = torch.arange(randomized.num_envs) % 4  # any array type is taken
     randomized.reset()
     st = randomized.state()
-    np.testing.assert_array_equal(st["terrain_level"].numpy(), randomized.spawn_level.numpy())
+    np.testing.assert_array_equal(st["terrain_level"].numpy(), randomized.spawn_level)
     np.testing.assert_allclose(st["base_height"].numpy(), a1.initial_base_z(randomized.spec.init), atol=1e-6)
     np.testing.assert_allclose(st["height_interval"].numpy(), 0.15)
 
@@ -361,15 +361,17 @@ def test_many_steps_keep_the_schema(randomized):
 
 
 def test_spawn_level_is_writable_and_checked(randomized):
-    randomized.spawn_level = np.full(randomized.num_envs, 2)  # assign (numpy) ...
-    assert randomized.spawn_level.dtype == torch.long and (randomized.spawn_level == 2).all()
-    randomized.spawn_level[0] = 1  # ... or write in place
+    randomized.spawn_level = np.full(randomized.num_envs, 2)  # the protocol's storage: int64 numpy
+    assert randomized.spawn_level.dtype == np.int64 and (randomized.spawn_level == 2).all()
+    levels = randomized.spawn_level
+    levels[0] = 1  # a copy: writing it changes nothing until it is assigned back
+    assert randomized.spawn_level[0] == 2
+    randomized.spawn_level = levels
     randomized.reset()
     assert randomized.state()["terrain_level"].tolist()[:2] == [1.0, 2.0]
-    randomized.spawn_level[0] = 11
+    levels[0] = 11
     with pytest.raises(BackendError, match=r"spawn_level must lie in \[0, 10\], got 2..11"):
-        randomized.reset()
-    randomized.spawn_level[0] = 0
+        randomized.spawn_level = levels
     with pytest.raises(BackendError, match=r"spawn_level must have shape \(6,\)"):
         randomized.spawn_level = [1, 2]
 

@@ -7,6 +7,7 @@ import pytest
 import torch
 from test_robot import BIPEDAL, BIPEDAL_QUAT, QUADRUPED
 
+from rewardspec import limits
 from rewardspec.backends import _common as C
 from rewardspec.robot import a1
 from rewardspec.spec import Control, Init, Randomization, Terrain
@@ -33,7 +34,7 @@ def test_pd_law_matches_a_hand_computation_with_clipping():
     n = 64
     a, q, qd, q0 = rng.normal(0, 3, (n, 12)), rng.normal(0, 1, (n, 12)), rng.normal(0, 20, (n, 12)), rng.normal(size=12)
     f = C.sample_env_factors(rng, RAND, PIT, n)
-    tau = C.pd_torques(np, a, q, qd, q0, ctrl, f)
+    tau = C.pd_torques(np, C.clip_actions(np, a, ctrl), q, qd, q0, ctrl, f)  # backends clip once, at step
     for i in range(n):
         for j in range(12):
             ms, kpf, kdf = f[i, C.MOTOR_STRENGTH][j], f[i, C.KP_FACTOR], f[i, C.KD_FACTOR]
@@ -41,8 +42,17 @@ def test_pd_law_matches_a_hand_computation_with_clipping():
             want = ms * (20.0 * kpf * (target - q[i, j]) - 0.5 * kdf * qd[i, j])
             assert tau[i, j] == pytest.approx(min(max(want, -10.0), 10.0), rel=1e-12, abs=1e-12)
     assert (np.abs(tau) == 10.0).any() and (np.abs(tau) < 10.0).any()  # both regimes exercised
-    t = C.pd_torques(torch, *(torch.from_numpy(x) for x in (a, q, qd)), torch.from_numpy(q0), ctrl, torch.from_numpy(f))
+    a_t = C.clip_actions(torch, torch.from_numpy(a), ctrl)
+    q_t, qd_t, q0_t, f_t = (torch.from_numpy(x) for x in (q, qd, q0, f))
+    t = C.pd_torques(torch, a_t, q_t, qd_t, q0_t, ctrl, f_t)
     np.testing.assert_allclose(t.numpy(), tau, rtol=1e-12)
+
+
+@pytest.mark.parametrize("xp", [np, torch, jnp], ids=["numpy", "torch", "jax"])
+def test_the_one_action_clip_zeroes_non_finite_entries(xp):
+    ctrl = Control(clip_actions=2.0)
+    a = xp.asarray(np.array([[np.nan, np.inf, -np.inf, 5.0, -5.0, 1.5]], np.float32))
+    assert np.asarray(C.clip_actions(xp, a, ctrl)).tolist() == [[0.0, 0.0, 0.0, 2.0, -2.0, 1.5]]
 
 
 def test_env_factors_are_in_range_and_seeded():
@@ -205,15 +215,37 @@ def test_derived_fields_agree_across_numpy_torch_jax():
 
 
 @pytest.mark.parametrize(
-    "fn, arg, message",
+    "section, arg, message",
     [
-        (C.check_control, Control(kp=0.0), "control.kp must be > 0"),
-        (C.check_control, Control(decimation=0), "control.decimation must be an integer >= 1"),
-        (C.check_randomization, Randomization(friction=(1.2, 1.0)), "randomization.friction: low 1.2 > high 1.0"),
-        (C.check_randomization, Randomization(motor_strength=(0.0, 1.0)), "randomization.motor_strength must be > 0"),
-        (C.check_randomization, Randomization(payload=(-6.0, 0.0)), "would make the trunk mass"),
+        ("control", Control(kp=0.0), "control.kp must be > 0"),
+        ("control", Control(decimation=0), "control.decimation must be an integer >= 1"),
+        ("control", Control(ls_iterations=0), "control.ls_iterations must be an integer >= 1"),
+        ("randomization", Randomization(friction=(1.2, 1.0)), "randomization.friction: low 1.2 > high 1.0"),
+        ("randomization", Randomization(motor_strength=(0.0, 1.0)), "randomization.motor_strength must be > 0"),
+        ("randomization", Randomization(payload=(-6.0, 0.0)), "would make the trunk mass"),
     ],
 )
-def test_bad_sections_are_one_line_errors(fn, arg, message):
+def test_bad_sections_are_one_line_errors(section, arg, message):
     with pytest.raises(ValueError, match=message):
-        fn(arg)
+        limits.check(**{section: arg})
+
+
+def test_one_rule_set_for_the_dsl_and_the_backends(tmp_path):
+    """kp = 0 and kd_factor = 0 get the same verdict from rewardspec check and from every backend."""
+    import dataclasses
+
+    import rewardspec
+    from rewardspec.dsl.errors import SpecError
+
+    spec = rewardspec.load("specs/plain.yaml")
+    text = open("specs/plain.yaml").read()
+    path = tmp_path / "kp0.yaml"
+    path.write_text(text.replace("kp: 20.0", "kp: 0.0"))
+    with pytest.raises(SpecError, match=r"kp0.yaml:\d+:\d+: control.kp: must be > 0, got 0.0"):
+        rewardspec.load(str(path))
+    with pytest.raises(ValueError, match="control.kp must be > 0"):
+        limits.check_spec(dataclasses.replace(spec, control=dataclasses.replace(spec.control, kp=0.0)))
+    path.write_text(text.replace("kd_factor: [0.9, 1.1]", "kd_factor: [0.0, 1.1]"))
+    relaxed = rewardspec.load(str(path))  # kd * 0 is a valid (undamped) PD law: accepted by both
+    assert relaxed.randomization.kd_factor == (0.0, 1.1)
+    limits.check_spec(relaxed)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from rewardspec import limits
 from rewardspec import terrain as T
 from rewardspec.robot import a1
 from rewardspec.spec import Terrain
@@ -85,4 +86,4 @@ def test_spawn_points_lie_inside_the_requested_tread(terrain):
 )
 def test_bad_terrain_is_a_one_line_error(terrain, message):
     with pytest.raises(ValueError, match=message):
-        T.check(terrain)
+        limits.check(terrain=terrain)

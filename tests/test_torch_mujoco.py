@@ -72,8 +72,9 @@ def test_reset_spawns_on_the_requested_ring_at_the_fk_height(env):
     assert (hind > a1.FOOT_RADIUS - 0.01).all() and (hind < a1.FOOT_RADIUS + 0.04).all()
     np.testing.assert_allclose(st["projected_gravity"][:, 0].numpy(), -1.0, atol=1e-5)  # nose up
     assert not st["actions"].any() and not st["torques"].any()
-    env.spawn_level = torch.full((8,), 99)  # clipped to the top level
-    assert (env.spawn_level == 10).all()
+    with pytest.raises(BackendError, match=r"torch_mujoco: spawn_level must lie in \[0, 10\], got 99..99"):
+        env.spawn_level = torch.full((8,), 99)  # one check for every backend: refused, never clipped silently
+    assert env.spawn_level.dtype == np.int64 and env.spawn_level.tolist() == list(range(8))
 
 
 def test_reset_of_some_envs_leaves_the_others(env):

@@ -67,13 +67,12 @@ __all__ = [
     "InitState",
     "advance_gait",
     "canonical_state",
-    "check_control",
-    "check_randomization",
     "curriculum_update",
     "foot_contact",
     "gait_reset",
     "nonfinite_envs",
     "pd_gains",
+    "clip_actions",
     "pd_targets",
     "pd_torques",
     "quat_mul",
@@ -84,42 +83,10 @@ __all__ = [
     "sample_env_factors",
     "sample_init_state",
     "sample_spawn_levels",
+    "spawn_levels",
     "spawn_pose",
     "yaw_quat",
 ]
-
-
-# --------------------------------------------------------------------------- checks
-
-
-def check_control(control) -> None:
-    """Raise a one-line ``ValueError`` naming the bad ``control`` field."""
-    for name in ("sim_dt", "kp", "action_scale", "clip_actions", "torque_limit"):
-        if not getattr(control, name) > 0:
-            raise ValueError(f"control.{name} must be > 0, got {getattr(control, name)}")
-    if control.kd < 0:
-        raise ValueError(f"control.kd must be >= 0, got {control.kd}")
-    if int(control.decimation) != control.decimation or control.decimation < 1:
-        raise ValueError(f"control.decimation must be an integer >= 1, got {control.decimation}")
-
-
-_RANGES = ("friction", "payload", "com_offset", "motor_strength", "kp_factor", "kd_factor")
-
-
-def check_randomization(rand) -> None:
-    """Raise a one-line ``ValueError`` for an empty or unphysical ``randomization`` range."""
-    for name in _RANGES:
-        lo, hi = getattr(rand, name)
-        if not lo <= hi:
-            raise ValueError(f"randomization.{name}: low {lo} > high {hi}")
-    for name in ("friction", "motor_strength", "kp_factor"):
-        if getattr(rand, name)[0] <= 0:
-            raise ValueError(f"randomization.{name} must be > 0, got {getattr(rand, name)}")
-    if rand.kd_factor[0] < 0:
-        raise ValueError(f"randomization.kd_factor must be >= 0, got {rand.kd_factor}")
-    trunk_mass = a1.urdf().links[a1.TRUNK_BODY].mass
-    if trunk_mass + rand.payload[0] <= 0:
-        raise ValueError(f"randomization.payload {rand.payload} would make the trunk mass ({trunk_mass} kg) <= 0")
 
 
 def randomization_is_trivial(rand) -> bool:
@@ -141,9 +108,19 @@ def pd_gains(control, env_factors):
     return kp_eff, kd_eff
 
 
+def clip_actions(xp, actions, control):
+    """The one action clip of every backend: non-finite entries become 0, then ``clip(a, +-clip_actions)``.
+
+    Backends call it once at the entry of ``step`` and store (and report as ``state()["actions"]``)
+    its result; everything downstream (PD targets, rewards) sees only clipped, finite actions.
+    """
+    finite = xp.where(xp.isfinite(actions), actions, 0.0)
+    return xp.clip(finite, -control.clip_actions, control.clip_actions)
+
+
 def pd_targets(xp, actions, default_dof_pos, control):
-    """Joint position targets ``action_scale * clip(a, +-clip_actions) + q0`` (constant over a policy step)."""
-    return control.action_scale * xp.clip(actions, -control.clip_actions, control.clip_actions) + default_dof_pos
+    """Joint position targets ``action_scale * a + q0`` of clipped actions (constant over a policy step)."""
+    return control.action_scale * actions + default_dof_pos
 
 
 def pd_torques(xp, actions, dof_pos, dof_vel, default_dof_pos, control, env_factors):
@@ -174,6 +151,25 @@ def sample_env_factors(rng: np.random.Generator, rand, terrain, n: int) -> np.nd
     f[:, KP_FACTOR] = rng.uniform(*rand.kp_factor, size=n)
     f[:, KD_FACTOR] = rng.uniform(*rand.kd_factor, size=n)
     return f
+
+
+def spawn_levels(levels, num_envs: int, terrain) -> np.ndarray:
+    """``levels`` (numpy, list, torch or JAX) as the protocol's one storage type, int64 numpy ``(N,)``.
+
+    Raises a one-line ``ValueError`` on a wrong shape, a non-integer or a ring outside ``[0, num_levels]``.
+    """
+    if hasattr(levels, "detach"):  # torch
+        levels = levels.detach().cpu().numpy()
+    arr = np.asarray(levels)
+    if arr.shape != (num_envs,):
+        raise ValueError(f"spawn_level must have shape ({num_envs},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)) or not np.all(np.asarray(arr, dtype=np.float64) % 1 == 0):
+        raise ValueError("spawn_level must hold whole ring numbers")
+    arr = arr.astype(np.int64)
+    top = terrain_geometry.num_levels(terrain)
+    if arr.size and (arr.min() < 0 or arr.max() > top):
+        raise ValueError(f"spawn_level must lie in [0, {top}], got {arr.min()}..{arr.max()}")
+    return arr
 
 
 def sample_spawn_levels(rng: np.random.Generator, terrain, n: int) -> np.ndarray:

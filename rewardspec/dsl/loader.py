@@ -20,6 +20,7 @@ import re
 import stat
 from dataclasses import replace
 
+from rewardspec import limits
 from rewardspec import state as schema
 from rewardspec.dsl.check import RESERVED, VECTOR_KINDS, Scope, parse
 from rewardspec.dsl.errors import Collector, SpecError, did_you_mean, excerpt
@@ -203,6 +204,8 @@ def build_spec(tree: PMap, path: str) -> Spec:
         else Terrain()
     rand = errs.attempt(lambda: build_randomization(_section(tree, "randomization")), Randomization()) \
         if "randomization" in tree else Randomization()
+    for path, message in limits.problems(control, terrain, rand):  # the one rule set (backends check it too)
+        errs.attempt(lambda p=path, msg=message: _fail(_where(tree, p), p, msg))
     episode_s = errs.attempt(lambda: number(tree, "episode_s", "spec", positive=True), 20.0) \
         if "episode_s" in tree else 20.0
     clip = None
@@ -230,6 +233,15 @@ def build_spec(tree: PMap, path: str) -> Spec:
                 terminations=terms, terrain=terrain, randomization=rand, params=params, source=path,
                 episode_s=episode_s, reward_clip_min=clip, notes=tuple(notes), observations=observations,
                 metrics=metrics)
+
+
+def _where(tree: PMap, path: str) -> str:
+    """The position of ``section.key`` in the tree (the section's, or the file's, when it is not written)."""
+    section, key = path.split(".", 1)
+    m = tree.get(section)
+    if isinstance(m, PMap):
+        return m.at(key) if key in m else m.where
+    return tree.at(section) if section in tree else tree.where
 
 
 def _fail(where: str, context: str, message: str):

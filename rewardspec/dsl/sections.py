@@ -109,11 +109,8 @@ def _simple_dataclass(cls, m: PMap, context: str, rules: dict[str, dict]):
 
 
 def build_control(m: PMap) -> Control:
-    """``control:`` → :class:`Control` (all values positive; decimation a whole number)."""
-    pos = {"positive": True}
-    rules = {k: pos for k in ("sim_dt", "decimation", "action_scale", "clip_actions", "torque_limit")}
-    rules.update(kp={"nonneg": True}, kd={"nonneg": True})
-    return _simple_dataclass(Control, m, "control", rules)
+    """``control:`` → :class:`Control` (numbers; their limits are :mod:`rewardspec.limits`')."""
+    return _simple_dataclass(Control, m, "control", {})
 
 
 def build_terrain(m: PMap) -> Terrain:
@@ -125,22 +122,13 @@ def build_terrain(m: PMap) -> Terrain:
                         f"(choose {', '.join(TERRAIN_TYPES)})")
     rest = PMap({k: v for k, v in m.items() if k != "type"})
     rest.key_where, rest.val_where = m.key_where, m.val_where  # positions of the remaining keys
-    rules = {"num_levels": {"positive": True}, "step_height": {"nonneg": True}, "step_width": {"positive": True},
-             "pit_size": {"positive": True}, "friction": {"positive": True}, "max_init_level": {"nonneg": True}}
-    t = _simple_dataclass(Terrain, rest, "terrain", rules)
-    t = dataclasses.replace(t, type=kind)
-    if t.max_init_level > t.num_levels:
-        raise SpecError(m.at("max_init_level"), "terrain.max_init_level",
-                        f"{t.max_init_level} is above num_levels {t.num_levels}")
-    return t
+    t = _simple_dataclass(Terrain, rest, "terrain", {})  # limits: rewardspec.limits
+    return dataclasses.replace(t, type=kind)
 
 
 def build_randomization(m: PMap) -> Randomization:
-    """``randomization:`` → :class:`Randomization` (ordered ranges; multipliers positive)."""
-    positive = {"positive": True}
-    rules = {"friction": positive, "motor_strength": positive, "kp_factor": positive, "kd_factor": positive,
-             "payload": {}, "com_offset": {}, "push_interval_s": {"nonneg": True}, "push_vel": {"nonneg": True}}
-    return _simple_dataclass(Randomization, m, "randomization", rules)
+    """``randomization:`` → :class:`Randomization` (numbers and ranges; limits: :mod:`rewardspec.limits`)."""
+    return _simple_dataclass(Randomization, m, "randomization", {})
 
 
 def build_commands(m: PMap) -> dict[str, Command]:

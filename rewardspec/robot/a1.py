@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rewardspec import limits
 from rewardspec import terrain as terrain_geometry
 from rewardspec.robot import kinematics
 from rewardspec.robot.urdf import Robot, parse
@@ -149,7 +150,7 @@ def build_spec(
         raise ValueError(f"build_spec: contacts must be one of {CONTACT_MODES}, got {contacts!r}")
     terrain = terrain or Terrain()
     control = control or Control()
-    terrain_geometry.check(terrain)
+    limits.check(control=control, terrain=terrain)
     foot_r = urdf().links[FOOT_BODIES[0]].collisions[0].size[0]
     if abs(foot_r - FOOT_RADIUS) > 1e-12:
         raise ValueError(f"A1 URDF foot radius {foot_r} != FOOT_RADIUS {FOOT_RADIUS}")
@@ -157,6 +158,8 @@ def build_spec(
     spec = mujoco.MjSpec.from_string(_urdf_text(visual))
     spec.modelname = "a1"
     spec.option.timestep = float(control.sim_dt)
+    spec.option.iterations = int(control.solver_iterations)  # the spec's solver setting, for every MuJoCo engine
+    spec.option.ls_iterations = int(control.ls_iterations)
     # NaNs must propagate (like MJX) so backends can count and reset exploding envs themselves
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
     spec.body(TRUNK_BODY).add_freejoint(name=ROOT_JOINT)

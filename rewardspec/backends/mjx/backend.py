@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from rewardspec import terrain as terrain_geometry
+from rewardspec import limits
 from rewardspec.backends import BackendError, _common
 from rewardspec.backends.mjx import model as mjx_model
-from rewardspec.backends.mjx.core import MjxCore, MjxEnvState, as_int_levels
+from rewardspec.backends.mjx.core import MjxCore, MjxEnvState
 from rewardspec.state import NUM_JOINTS
 
 
@@ -62,9 +62,7 @@ class MjxBackend:
         import jax
 
         try:
-            terrain_geometry.check(spec.terrain)
-            _common.check_control(spec.control)
-            _common.check_randomization(spec.randomization)
+            limits.check_spec(spec)
         except ValueError as e:
             raise BackendError(f"mjx: {e}") from None
         self.spec, self.num_envs = spec, int(num_envs)
@@ -122,18 +120,20 @@ class MjxBackend:
         return self._state.env_factors
 
     @property
-    def spawn_level(self):
-        """``(N,)`` int32 JAX array: the ring each env spawns on at its next reset (writable)."""
-        return self._state.spawn_level
+    def spawn_level(self) -> np.ndarray:
+        """``(N,)`` int64 numpy copy: the ring each env spawns on at its next reset (assign to change it).
+
+        (The pure state keeps them as an int32 device array, ``env_state.spawn_level``.)"""
+        return np.asarray(self._state.spawn_level).astype(np.int64)
 
     @spawn_level.setter
     def spawn_level(self, levels) -> None:
         import jax
 
-        arr = as_int_levels(self._host(levels), self.num_envs)
-        top = terrain_geometry.num_levels(self.spec.terrain)
-        if arr.min() < 0 or arr.max() > top:
-            raise BackendError(f"mjx: spawn_level must lie in [0, {top}], got {arr.min()}..{arr.max()}")
+        try:
+            arr = _common.spawn_levels(self._host(levels), self.num_envs, self.spec.terrain).astype(np.int32)
+        except ValueError as exc:
+            raise BackendError(f"mjx: {exc}") from None
         self._state = self._state._replace(spawn_level=jax.device_put(arr, self.device))
 
     @property

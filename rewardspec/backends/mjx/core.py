@@ -30,6 +30,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from rewardspec import limits
 from rewardspec.backends import _common
 from rewardspec.backends.mjx import model as mjx_model
 from rewardspec.backends.mjx import sampling
@@ -81,8 +82,7 @@ class MjxCore:
         import jax.numpy as jnp
         from mujoco import mjx
 
-        _common.check_control(spec.control)
-        _common.check_randomization(spec.randomization)
+        limits.check_spec(spec)
         self.spec, self.mj_model, self.mx, self.layout = spec, mj_model, mx, lay
         self.control, self.terrain = spec.control, spec.terrain
         self.default_dof_pos = jnp.asarray(a1.default_dof_pos(spec.init), jnp.float32)
@@ -141,8 +141,7 @@ class MjxCore:
         from mujoco import mjx
 
         lay, ctrl = self.layout, self.control
-        a = jnp.nan_to_num(jnp.asarray(actions, jnp.float32), nan=0.0, posinf=0.0, neginf=0.0)  # never into physics
-        a = jnp.clip(a, -ctrl.clip_actions, ctrl.clip_actions)
+        a = _common.clip_actions(jnp, jnp.asarray(actions, jnp.float32), ctrl)  # the one clip (non-finite -> 0)
         m = mjx_model.randomized_model(self.mx, lay, state.env_factors)
         data, rng = state.data, state.rng
         if self.push_every:  # legged_gym push: every push_interval_s, trunk world xy velocity := U(+-push_vel)

@@ -29,9 +29,6 @@ if TYPE_CHECKING:  # jax / mujoco are imported lazily
 CONTACTS_PER_FOOT = 3
 """Foot/terrain contacts kept per foot after MJX's collision pass (a sphere on a stair corner touches 3 boxes)."""
 
-LS_ITERATIONS = 8
-"""MJX's default line-search iterations (see :func:`build_mj_model`: as exact as 50 here, ~2x faster)."""
-
 RANDOMIZED_FIELDS = ("geom_friction", "body_mass", "body_ipos")
 """The model fields that carry a leading env axis in :func:`batched_model`."""
 
@@ -55,9 +52,9 @@ class Layout:
 def build_mj_model(spec, *, solver_iterations: int | None = None, ls_iterations: int | None = None):
     """The MuJoCo ``MjModel`` MJX runs: the shared A1 on ``spec.terrain`` with ``spec.control.sim_dt``.
 
-    ``solver_iterations`` (default: MuJoCo's 100) caps the Newton iterations;
-    under ``vmap`` the solver loops until the *slowest* env converges.
-    ``ls_iterations`` (default :data:`LS_ITERATIONS`, MuJoCo's is 50) is the line
+    ``solver_iterations`` / ``ls_iterations`` override the spec's ``control`` setting (benchmarks).
+    The Newton iterations are capped by ``solver_iterations``; under ``vmap`` the solver loops until
+    the *slowest* env converges.  ``ls_iterations`` (the spec's default 8; MuJoCo's is 50) is the line
     search, which MJX runs as a scan: every env pays for every iteration, so it
     sets the cost.  Measured (plain.yaml, CPU, 64 envs; 1 s random-action rollout
     vs MuJoCo C at 100 / 50): 100 / 50: 1.6k env steps/s; 100 / 10: 3.7k; 100 / 4..10:
@@ -68,7 +65,8 @@ def build_mj_model(spec, *, solver_iterations: int | None = None, ls_iterations:
     mj_spec.add_numeric(name="max_contact_points", data=[CONTACTS_PER_FOOT * len(a1.FOOT_GEOMS)])
     if solver_iterations is not None:
         mj_spec.option.iterations = int(solver_iterations)
-    mj_spec.option.ls_iterations = int(LS_ITERATIONS if ls_iterations is None else ls_iterations)
+    if ls_iterations is not None:
+        mj_spec.option.ls_iterations = int(ls_iterations)
     return mj_spec.compile()
 
 

@@ -31,6 +31,7 @@ import tempfile
 
 import numpy as np
 
+from rewardspec import limits
 from rewardspec import state as schema
 from rewardspec import terrain as terrain_geometry
 from rewardspec.backends import BackendError, _common
@@ -49,9 +50,7 @@ class PyBulletBackend:
         import torch
 
         try:
-            terrain_geometry.check(spec.terrain)
-            _common.check_control(spec.control)
-            _common.check_randomization(spec.randomization)
+            limits.check_spec(spec)
             a1.normalized_quat(spec.init.base_quat_wxyz)
             a1.default_dof_pos(spec.init)
         except ValueError as e:
@@ -95,7 +94,7 @@ class PyBulletBackend:
         self._quat_ref = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))  # base_quat's sign follows this (see _read_bases)
         self._mj_order = None  # canonical -> MuJoCo qpos order, built on the first qpos() call
         # draw order (spawn levels, then per reset: factors, init state) as torch_mujoco: equal seeds, equal envs
-        self._spawn = torch.as_tensor(_common.sample_spawn_levels(self._rng, spec.terrain, n), dtype=torch.long)
+        self._spawn = _common.sample_spawn_levels(self._rng, spec.terrain, n)
         self.env_origins = torch.zeros(n, 3)  # every env is its own world, centred on the terrain
         self.num_nonfinite_resets = 0
         self._cache = None  # state() dict, until the next change
@@ -115,18 +114,16 @@ class PyBulletBackend:
         return self._torch.as_tensor(self._factors, dtype=self._torch.float32).to(self.device)
 
     @property
-    def spawn_level(self):
-        """``(N,)`` long torch tensor: the ring each env spawns on at its next reset (write in place or assign)."""
-        return self._spawn
+    def spawn_level(self) -> np.ndarray:
+        """``(N,)`` int64 numpy copy: the ring each env spawns on at its next reset (assign to change it)."""
+        return self._spawn.copy()
 
     @spawn_level.setter
     def spawn_level(self, levels) -> None:
-        new = self._torch.as_tensor(
-            np.asarray(levels.cpu() if hasattr(levels, "cpu") else levels), dtype=self._torch.long
-        )
-        if new.shape != (self.num_envs,):
-            raise BackendError(f"pybullet: spawn_level must have shape ({self.num_envs},), got {tuple(new.shape)}")
-        self._spawn.copy_(new)
+        try:
+            self._spawn = _common.spawn_levels(levels, self.num_envs, self.spec.terrain)
+        except ValueError as exc:
+            raise BackendError(f"pybullet: {exc}") from None
 
     # ------------------------------------------------------------------ helpers
     def _ids(self, env_ids) -> np.ndarray:
@@ -169,10 +166,7 @@ class PyBulletBackend:
         self._factors[ids] = f
         self._group.set_factors(ids, f[:, _common.FRICTION], f[:, _common.PAYLOAD], f[:, _common.COM])
         self._sync_inertial()
-        levels = self._spawn.numpy()[ids]
-        top = terrain_geometry.num_levels(spec.terrain)
-        if levels.min() < 0 or levels.max() > top:
-            raise BackendError(f"pybullet: spawn_level must lie in [0, {top}], got {levels.min()}..{levels.max()}")
+        levels = self._spawn[ids]
         init = _common.sample_init_state(self._rng, spec.init, spec.terrain, levels)
         self.set_root_state(init.pos, init.quat, init.lin_vel, init.ang_vel, env_ids=ids)
         self.set_dof_state(init.dof_pos, init.dof_vel, env_ids=ids)
@@ -188,7 +182,7 @@ class PyBulletBackend:
         """
         ctrl = self.spec.control
         a = self._np(actions, (self.num_envs, schema.NUM_JOINTS), "actions", finite=False)
-        a = np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)  # a non-finite action never reaches physics
+        a = _common.clip_actions(np, a, ctrl)  # the one clip: non-finite -> 0, then +-clip_actions
         kp, kd = _common.pd_gains(ctrl, self._factors)
         target = _common.pd_targets(np, a, self._q0, ctrl)
         limit = float(ctrl.torque_limit)
@@ -199,7 +193,7 @@ class PyBulletBackend:
         self._q[:], self._qd[:] = q, qd
         self._torques = np.clip(kp * (target - q_last) - kd * qd_last, -limit, limit)
         self._last_actions = self._actions
-        self._actions = np.clip(a, -ctrl.clip_actions, ctrl.clip_actions)
+        self._actions = a
         self._invalidate()
         self._raw = bases  # reused by state() unless an env is reset
         pos, quat, _, _ = self._read_bases()

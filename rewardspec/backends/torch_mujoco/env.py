@@ -33,7 +33,7 @@ import os
 import numpy as np
 import torch
 
-from rewardspec import terrain as terrain_geometry
+from rewardspec import limits
 from rewardspec.backends import BackendError
 from rewardspec.backends import _common as C
 from rewardspec.robot import a1
@@ -90,9 +90,7 @@ class TorchMujocoBackend:
         from mujoco import rollout
 
         try:
-            C.check_control(spec.control)
-            terrain_geometry.check(spec.terrain)
-            C.check_randomization(spec.randomization)
+            limits.check_spec(spec)
             a1.default_dof_pos(spec.init)
             a1.normalized_quat(spec.init.base_quat_wxyz)
         except ValueError as e:
@@ -163,15 +161,15 @@ class TorchMujocoBackend:
 
     @property
     def spawn_level(self) -> np.ndarray:
-        """``(N,)`` int64 spawn rings (numpy, writable in place or by assignment)."""
-        return self._spawn_level
+        """``(N,)`` int64 numpy copy: the ring each env spawns on at its next reset (assign to change it)."""
+        return self._spawn_level.copy()
 
     @spawn_level.setter
     def spawn_level(self, value) -> None:
-        v = np.asarray(value.cpu() if isinstance(value, torch.Tensor) else value).astype(np.int64).reshape(-1)
-        if v.shape != (self.num_envs,):
-            raise BackendError(f"spawn_level must have shape ({self.num_envs},), got {v.shape}")
-        self._spawn_level[:] = np.clip(v, 0, terrain_geometry.num_levels(self._terrain))
+        try:
+            self._spawn_level = C.spawn_levels(value, self.num_envs, self._terrain)
+        except ValueError as exc:
+            raise BackendError(f"{self.name}: {exc}") from None
 
     # ------------------------------------------------------------------ helpers
 
@@ -272,9 +270,7 @@ class TorchMujocoBackend:
         if a.shape != (self.num_envs, NUM_JOINTS):
             raise BackendError(f"{self.name}: actions must have shape ({self.num_envs}, {NUM_JOINTS}), got {a.shape}")
         self._last_actions[:] = self._actions
-        self._actions[:] = a
-        if not np.isfinite(a).all():  # a NaN action never reaches the physics
-            np.nan_to_num(self._actions, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+        self._actions[:] = C.clip_actions(np, a, self._control)  # the one clip: stored and reported clipped
         self._push()
         dof_vel_before = self._qvel[:, self._vi].astype(np.float32)
         target = C.pd_targets(np, self._actions, self._q0, self._control)
