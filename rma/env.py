@@ -72,14 +72,6 @@ class StepwiseDriver:
         """The canonical state after the last step's resets."""
         return self.engine.state(None)
 
-    def hold_command(self, name: str, value: float) -> None:
-        """Hold command ``name`` at ``value`` in every episode (eval); call before :meth:`reset`."""
-        if name not in self.command_names:
-            raise RMAError(f"--command {name}: the spec's commands are {', '.join(self.command_names) or 'none'}")
-        i = self.command_names.index(name)
-        for task in {id(t): t for t in (self.task, self.driver.task)}.values():
-            task.command_ranges[i] = (float(value), float(value))
-
     def rng_state(self):
         """The driver's RNG state (for checkpoints)."""
         return self.generator.get_state()
