@@ -100,7 +100,8 @@ class RMAEnv:
         self.dt = self.task.dt
         self.command_names, self.term_names = self.task.command_names, self.task.term_names
         self.tracks, self.curriculum = self.task.tracks, self.task.curriculum
-        self.tracking_name = self.spec.metrics["tracking"].expr if self.tracks else ""
+        tracked = self.spec.metrics["tracking"].expr if self.tracks else ""
+        self.tracking_name = tracked.removeprefix("commands.")  # what the overlay calls it: "vel_z"
         self.obs_dim, self.obs_layout = self.task.obs_dim, self.task.obs_layout
         self.fused = fused_mod.FusedDriver.supported(backend, self.device) if fused is None else bool(fused)
         if self.fused:
