@@ -40,16 +40,31 @@ def _sync(env) -> None:
 
 
 def bench(backend: str, spec_path: str, num_envs: int, steps: int, iterations: int, device: str,
-          overrides: list[str]) -> dict:
-    """Measure the four loops; returns a dict of steps/s and ratios."""
+          overrides: list[str], solver: str = "") -> dict:
+    """Measure the four loops; returns a dict of steps/s and ratios.
+
+    ``solver`` ``"ITER:LS"`` replaces the spec's ``control.solver_iterations`` / ``ls_iterations``.
+    """
+    import dataclasses
+
+    import rewardspec
     from rma.runner import TeacherRunner
 
     cfg = apply_overrides(TrainConfig(backend=backend, spec=spec_path, num_envs=num_envs, device=device), overrides)
     set_torch_threads(cfg.torch_threads, device)
     spec, compiled = load_spec(spec_path)
+    if solver:
+        try:
+            iters, ls = (int(v) for v in solver.split(":"))
+        except ValueError:
+            raise RMAError(f"--solver {solver!r}: expected ITER:LS, e.g. 1:5") from None
+        spec = dataclasses.replace(spec, control=dataclasses.replace(spec.control, solver_iterations=iters,
+                                                                      ls_iterations=ls))
+        compiled = rewardspec.compile(spec, target="torch")
     env = make_env(backend, spec, compiled, num_envs, cfg.seed, device, cfg.env)
     actions = torch.zeros(num_envs, 12, device=env.device)
     out = {"backend": backend, "spec": spec_path, "num_envs": num_envs, "device": str(env.device),
+           "solver": f"{spec.control.solver_iterations}:{spec.control.ls_iterations}",
            "fused": env.fused}
     if env.device.type == "cuda":
         out["card"] = torch.cuda.get_device_name(env.device)
@@ -93,11 +108,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--iterations", type=int, default=3)
     p.add_argument("--device", default="")
     p.add_argument("--set", action="append", default=[])
+    p.add_argument("--solver", default="", help="ITER:LS, replaces the spec's control solver setting (e.g. 1:5)")
     p.add_argument("--json")
     args = p.parse_args(argv)
     try:
         result = bench(args.backend, args.spec, args.num_envs, args.steps, args.iterations,
-                       args.device or default_device(args.backend), args.set)
+                       args.device or default_device(args.backend), args.set, args.solver)
     except RMAError as exc:
         print(f"rma.bench: error: {exc}", file=sys.stderr)
         return 2
