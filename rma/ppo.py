@@ -149,18 +149,19 @@ class PPO:
                                                           "returns", "advantages", "mu", "sigma", "valid")}
         batch = flat["obs"].shape[0]
         mb_size = batch // cfg.num_mini_batches
-        sums = {k: torch.zeros((), device=self.device) for k in ("surrogate", "value", "entropy", "kl")}
+        sums = {k: torch.zeros((), device=self.device) for k in ("surrogate", "value", "entropy", "kl", "lr")}
         updates = 0
         for _ in range(cfg.num_learning_epochs):
             perm = torch.randperm(batch, device=self.device)
             for i in range(cfg.num_mini_batches):
                 mb = {k: v[perm[i * mb_size:(i + 1) * mb_size]] for k, v in flat.items()}
                 losses = self._minibatch_step(mb)
+                losses["lr"] = self.lr  # the rate this minibatch stepped with (the schedule moves it per minibatch)
                 for k in sums:
                     sums[k] += losses[k]
                 updates += 1
         out = {k: v / updates for k, v in sums.items()}
-        out["learning_rate"] = self.lr.clone()
+        out["learning_rate"] = out.pop("lr")  # mean over the iteration's minibatches (the last one can mislead)
         out["noise_std"] = self.model.std.detach().mean()
         return out
 
