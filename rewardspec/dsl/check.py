@@ -4,7 +4,8 @@ The text is parsed with :mod:`ast` in ``eval`` mode and walked node by node;
 anything outside the small expression language (attribute access other than
 swizzles and ``commands.NAME``, unknown calls, lambdas, comprehensions,
 strings, dunder names, ...) is a located :class:`SpecError`.  User text is
-never evaluated.  Per-env shapes are ``()`` or ``(k,)``; see ``docs/specs.md``.
+never evaluated.  Per-env shapes are ``()``, ``(k,)`` or, for per-leg xyz
+fields such as ``foot_vel``, ``(r, 3)`` (legs by x y z); see ``docs/specs.md``.
 Expressions are bounded (length, nesting depth, digits of a number), and every
 constant sub-expression is folded here (:mod:`rewardspec.dsl.fold`), so what
 passes the check also compiles and never raises at run time.
@@ -353,6 +354,8 @@ class _Checker:
         const = all(x.t.const for x in xs)
         if not vecs:
             return Type(const=const)
+        if any(len(x.t.shape) == 2 for x in vecs):
+            return self._broadcast_rows(col, what, vecs, const)
         first = vecs[0].t
         kind, labels = first.kind, first.labels
         for x in vecs[1:]:
@@ -366,6 +369,35 @@ class _Checker:
             if t.kind != kind:
                 kind = "leg"  # per-leg joint groups (hips, thighs, calves) line up with legs
         return Type(shape=first.shape, kind=kind, labels=labels, const=const)
+
+    def _broadcast_rows(self, col: int, what: str, vecs: list[Node], const: bool) -> Type:
+        """Type of combining per-leg ``(r, k)`` arrays with vectors: a vector of the array's last-axis kind
+        (xyz) lines up with its last axis, a per-leg vector (legs, or one joint per leg) with its rows."""
+        grid = next(x.t for x in vecs if len(x.t.shape) == 2)
+        rows, labels = grid.rows, grid.labels
+        for x in vecs:
+            t = x.t
+            if len(t.shape) == 2:
+                if t.shape != grid.shape:
+                    self.fail(col, f"'{what}': shapes {grid.shape} and {t.shape} do not broadcast")
+                if t.kind != grid.kind:
+                    self.fail(col, f"'{what}': cannot combine {grid.kind} values with {t.kind} values")
+                rows = rows if t.rows == rows else None
+                labels = labels if t.labels == labels else None
+            elif t.kind == grid.kind:  # e.g. foot_vel * axis_weight: along x y z
+                if t.shape[0] != grid.shape[1]:
+                    self.fail(col, f"'{what}': shapes {t.shape} and {grid.shape} do not broadcast ({t.kind} "
+                              f"vectors line up with the last axis, of {grid.shape[1]})")
+                labels = labels if t.labels == labels else None
+            elif _leg_rows(t) is not False:  # e.g. foot_contact * foot_vel.x: per leg, along the rows
+                if t.shape[0] != grid.shape[0]:
+                    self.fail(col, f"'{what}': shapes {t.shape} and {grid.shape} do not broadcast (a per-leg "
+                              f"vector lines up with the rows, of {grid.shape[0]} legs)")
+                rows = rows if _leg_rows(t) == rows else None  # legs pair up by position, as for vectors
+            else:
+                self.fail(col, f"'{what}': shapes {t.shape} and {grid.shape} do not broadcast (a per-leg "
+                          f"{grid.kind} array combines with per-env scalars, per-leg vectors and {grid.kind} vectors)")
+        return Type(shape=grid.shape, kind=grid.kind, labels=labels, rows=rows, const=const)
 
     def _swizzle(self, base: Node, comps: str, col: int) -> Node:
         t = base.t
@@ -381,6 +413,13 @@ class _Checker:
             avail = "".join(labels)
             self.fail(col, f"bad swizzle '.{comps}' on {t.describe()} with components '{avail}'")
         positions = tuple(labels.index(c) for c in comps)
+        if len(t.shape) == 2:  # per-leg xyz: swizzle the last axis; one component leaves a per-leg vector
+            if len(comps) == 1:
+                nt = Type(shape=t.shape[:1], kind="leg", labels=t.rows, const=t.const)
+            else:
+                nt = Type(shape=(t.shape[0], len(comps)), kind=t.kind, labels=tuple(comps), rows=t.rows,
+                          const=t.const)
+            return Swizzle(base, comps, col=col, t=nt, positions=positions)
         shape = () if len(comps) == 1 else (len(comps),)
         nt = Type(shape=shape, kind=t.kind if shape else None, labels=tuple(comps) if shape else None,
                   const=t.const)
@@ -388,6 +427,8 @@ class _Checker:
 
     def _index(self, base: Node, sel: str, col: int) -> Node:
         t = base.t
+        if len(t.shape) == 2:
+            return self._index_rows(base, sel, col)
         if t.kind == "joint":
             try:
                 names = tuple(schema.JOINT_NAMES[i] for i in schema.joint_indices(sel))
@@ -419,6 +460,28 @@ class _Checker:
         nt = Type(shape=shape, kind=t.kind if shape else None, labels=names if shape else None, const=t.const)
         return Index(base, sel, col=col, t=nt, positions=positions)
 
+    def _index_rows(self, base: Node, sel: str, col: int) -> Node:
+        """``foot_vel[FR]`` -> (3,), ``foot_vel[hind]`` -> (2, 3): legs select rows of a per-leg array."""
+        t = base.t
+        if sel in schema.JOINT_NAMES or sel in schema.JOINT_GROUPS:
+            self.fail(col, f"'{sel}' selects joints; per-leg values take FR FL RR RL or front hind left right")
+        try:
+            names = tuple(schema.LEG_NAMES[i] for i in schema.leg_indices(sel))
+        except KeyError:
+            hint = did_you_mean(sel, (*schema.LEG_NAMES, *schema.LEG_GROUPS))
+            self.fail(col, f"unknown leg selector '{sel}'" + (hint or " (use FR FL RR RL, front hind left right)"))
+        if t.rows is None:
+            self.fail(col, f"[{sel}]: cannot index a combined array; index each field before combining")
+        missing = [nm for nm in names if nm not in t.rows]
+        if missing:
+            self.fail(col, f"[{sel}]: {', '.join(missing)} not in this array (its rows are {', '.join(t.rows)})")
+        positions = tuple(t.rows.index(nm) for nm in names)
+        if len(names) == 1:
+            nt = Type(shape=t.shape[1:], kind=t.kind, labels=t.labels, const=t.const)
+        else:
+            nt = Type(shape=(len(names), t.shape[1]), kind=t.kind, labels=t.labels, rows=names, const=t.const)
+        return Index(base, sel, col=col, t=nt, positions=positions)
+
     def _call(self, fn: str, args: tuple[Node, ...], n: ast.Call) -> Node:
         col = n.col_offset
         want = 3 if fn in ("clip", "where") else 2 if fn in BINARY_FNS else 1
@@ -437,6 +500,9 @@ class _Checker:
             if fn in BOOL_REDUCTIONS and x.t.dtype != "bool":
                 self.fail(col, f"{fn}() needs booleans (a comparison), got {x.t.describe()}")
             dtype = "bool" if fn in BOOL_REDUCTIONS else "float"
+            if len(x.t.shape) == 2:  # (r, k) -> one value per leg
+                return Call(fn, args, col=col, t=Type(shape=x.t.shape[:1], dtype=dtype, kind="leg", labels=x.t.rows,
+                                                      const=x.t.const))
             return Call(fn, args, col=col, t=Type(dtype=dtype, const=x.t.const))
         if fn == "where":
             c, a, b = args
@@ -465,6 +531,8 @@ def _values(x: Node) -> tuple:
 
 
 def _field_type(f: schema.Field) -> Type:
+    if f.axis == "leg_xyz":
+        return Type(shape=f.shape, kind="xyz", labels=("x", "y", "z"), rows=schema.LEG_NAMES)
     if f.axis == "xyz":
         return Type(shape=f.shape, kind="xyz", labels=("x", "y", "z"))
     if f.axis == "wxyz":
@@ -474,6 +542,20 @@ def _field_type(f: schema.Field) -> Type:
     if f.axis == "leg":
         return Type(shape=f.shape, kind="leg", labels=schema.LEG_NAMES)
     return Type(shape=f.shape)
+
+
+def _leg_rows(t: Type):
+    """The leg of each entry of the 1-D ``t`` when it is per-leg (None: per-leg, legs unknown), else False.
+
+    Per-leg are leg vectors (``foot_contact``, ``foot_vel.z``) and joint
+    selections with one joint per leg (``dof_vel[calves]``)."""
+    if t.kind == "leg":
+        return t.labels if t.labels is not None and all(lb in schema.LEG_NAMES for lb in t.labels) else None
+    if t.kind == "joint" and t.labels is not None:
+        legs = tuple(lb.split("_")[0] for lb in t.labels)
+        if len(set(legs)) == len(legs):
+            return legs
+    return False
 
 
 def _kinds_compatible(a: Type, b: Type) -> bool:

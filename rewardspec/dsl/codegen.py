@@ -31,6 +31,7 @@ from rewardspec.dsl.ir import (
     ParamRef,
     Swizzle,
     TermRef,
+    Type,
     Unary,
     render,
     walk,
@@ -157,7 +158,9 @@ class ExprGen:
             return f"commands[{name_literal(n.name)}]", _ATOM
         if isinstance(n, TermRef):
             return self._gen(n.expr)
-        if isinstance(n, (Swizzle, Index)):
+        if isinstance(n, Index) and len(n.base.t.shape) == 2:  # legs are the rows of a per-leg array
+            return f"{self._atom(n.base)}[..., {_positions(n.positions)}, :]", _ATOM
+        if isinstance(n, (Swizzle, Index)):  # the last axis
             return f"{self._atom(n.base)}[..., {_positions(n.positions)}]", _ATOM
         if isinstance(n, Unary):
             if n.op == "not":
@@ -188,11 +191,10 @@ class ExprGen:
         return f"{self._atom(n)}{cast}", _ATOM
 
     def _arg(self, n: Node, out: Node, as_float: bool) -> tuple[str, int]:
-        """``n`` prepared as an operand of ``out``: promoted to float, per-env scalars given a trailing axis."""
+        """``n`` prepared as an operand of ``out``: promoted to float, given the axes it lacks (see expand)."""
         code, prec = self._float(n) if as_float else self._gen(n)
-        if out.t.shape and not n.t.shape and not n.t.const:
-            return f"{self._wrap((code, prec), _ATOM)}[..., None]", _ATOM
-        return code, prec
+        axes = expand(n.t, out.t)
+        return (f"{self._wrap((code, prec), _ATOM)}{axes}", _ATOM) if axes else (code, prec)
 
     def _bin(self, n: Bin) -> tuple[str, int]:
         p = PRECEDENCE[n.op]
@@ -253,10 +255,11 @@ class ExprGen:
             if self.target == "jax":
                 parts = [self._arg(a, n, True)[0] for a in (x, lo, hi)]
                 return f"xp.clip({', '.join(parts)})"
-            if x.t.const or not (lo.t.const and hi.t.const):
+            # torch.clamp takes two numbers or two tensors: one call only for two constant scalar bounds
+            if x.t.const or not (lo.t.const and hi.t.const) or lo.t.shape or hi.t.shape:
                 inner = self._minmax("maximum", x, lo, n)
                 return self._minmax("minimum", _Code(inner, n), hi, n)
-            return f"xp.clamp({self._float(x)[0]}, {self.code(lo)}, {self.code(hi)})"
+            return f"xp.clamp({self._arg(x, n, True)[0]}, {self.code(lo)}, {self.code(hi)})"
         raise TypeError(f"unknown function {fn}")  # pragma: no cover - the checker rejects these
 
     def _minmax(self, fn: str, a: Node, b: Node, out: Node) -> str:
@@ -277,6 +280,22 @@ class _Code:
 
     def __init__(self, code: str, like: Node):
         self.code, self.t = code, like.t
+
+
+def expand(operand: Type, out: Type) -> str:
+    """The indexing that lines ``operand`` up with the per-env axes of ``out`` ('' when it broadcasts as is).
+
+    A per-env scalar gets one trailing axis per axis of ``out`` (a constant is
+    a Python number and needs none).  Against a per-leg ``(r, k)`` array, a
+    vector of the array's last-axis kind (xyz) is put on the last axis,
+    ``[..., None, :]``, and a per-leg vector on the rows, ``[..., None]``
+    (the checker's ``_broadcast_rows`` allows only these).
+    """
+    if not out.shape or len(operand.shape) == len(out.shape):
+        return ""
+    if not operand.shape:
+        return "" if operand.const else "[..., None]" if len(out.shape) == 1 else "[..., None, None]"
+    return "[..., None, :]" if operand.kind == out.kind else "[..., None]"
 
 
 def _is_const(x) -> bool:
@@ -313,13 +332,24 @@ def _short(v) -> str:
 
 
 HELPERS = {
-    "jax": '''def env_mean(x):
+    "env_mean": {
+        "jax": '''def env_mean(x):
     """Mean over the env batch (axis 0), broadcast back to every env."""
     return xp.broadcast_to(xp.mean(x, axis=0, keepdims=True), x.shape)''',
-    "torch": '''def env_mean(x):
+        "torch": '''def env_mean(x):
     """Mean over the env batch (dim 0), broadcast back to every env."""
     return xp.mean(x, dim=0, keepdim=True).expand(x.shape)''',
+    },
+    "flatten_rows": {
+        "jax": '''def flatten_rows(x):
+    """A per-leg (..., r, k) array as (..., r * k), leg after leg (for the observation)."""
+    return xp.reshape(x, (*x.shape[:-2], x.shape[-2] * x.shape[-1]))''',
+        "torch": '''def flatten_rows(x):
+    """A per-leg (..., r, k) array as (..., r * k), leg after leg (for the observation)."""
+    return x.flatten(-2)''',
+    },
 }
+"""Helper functions the generated module defines when an expression needs them, by name and target."""
 
 
 def term_value(node: Node, target: str, boolean: bool) -> tuple[str, int, set[str]]:

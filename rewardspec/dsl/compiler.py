@@ -15,6 +15,7 @@ and finite number literals (see :mod:`rewardspec.dsl.codegen`).  Terms with scal
 from __future__ import annotations
 
 import linecache
+import math
 from dataclasses import replace
 
 from rewardspec.dsl.check import Scope, parse
@@ -119,7 +120,8 @@ class Compiled:
 
 
 def _size(node: Node) -> int:
-    return node.t.shape[0] if node.t.shape else 1
+    """Values per env of an observation entry: 1, k, or r * k for a per-leg array (flattened leg after leg)."""
+    return math.prod(node.t.shape)
 
 
 def term_ir(spec: Spec) -> dict[str, dict[str, Node]]:
@@ -205,7 +207,7 @@ def generate_source(spec: Spec, target: str) -> tuple[str, dict[str, frozenset]]
         IMPORTS[target],
         "",
     ]
-    helpers = [HELPERS[target] for h in sorted(needs) if h == "env_mean"]
+    helpers = [HELPERS[h][target] for h in sorted(needs) if h in HELPERS]
     return ("\n".join(header) + "\n\n" + "\n\n\n".join(helpers + blocks) + "\n",
             {k: frozenset(v) for k, v in fields.items()})
 
@@ -276,6 +278,9 @@ def _observe_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str, set[
             prec = PRECEDENCE["+"]
         else:
             code, prec = gen._float(node)
+            if len(node.t.shape) == 2:
+                gen.needs.add("flatten_rows")
+                code, prec = f"flatten_rows({code})", PRECEDENCE["atom"]
             if not node.t.shape:
                 code, prec = f"{gen._wrap((code, prec), PRECEDENCE['atom'])}[..., None]", PRECEDENCE["atom"]
         if obs.scale != 1.0:

@@ -13,12 +13,15 @@ from dataclasses import dataclass, field
 
 @dataclass(frozen=True)
 class Type:
-    """Per-env type of a value: ``shape`` is ``()`` or ``(k,)`` (the env axis is implicit).
+    """Per-env type of a value: ``shape`` is ``()``, ``(k,)`` or ``(r, k)`` (the env axis is implicit).
 
     ``dtype`` is ``"float"`` or ``"bool"``; ``kind`` is the schema axis kind of
     the last axis (``xyz``, ``wxyz``, ``joint``, ``leg``) or None; ``labels``
     names each entry of the last axis (``("y", "z")``, joint or leg names) when
-    known; ``const`` is True for values known when compiling (numbers, params, dt).
+    known; ``rows`` names the legs of the first axis of an ``(r, k)`` value
+    (``foot_vel`` is ``(4, 3)``: rows FR FL RR RL, labels x y z), None when
+    unknown or 1-D; ``const`` is True for values known when compiling
+    (numbers, params, dt).
     """
 
     shape: tuple[int, ...] = ()
@@ -27,11 +30,14 @@ class Type:
     labels: tuple[str, ...] | None = None
     const: bool = False
     value: object = field(default=None, compare=False)
+    rows: tuple[str, ...] | None = None
 
     def describe(self) -> str:
-        """Short human text, e.g. ``a bool (3,) xyz vector``."""
+        """Short human text, e.g. ``a bool (3,) xyz vector`` or ``a float (4, 3) per-leg xyz array``."""
         if not self.shape:
             return f"a {self.dtype} scalar"
+        if len(self.shape) == 2:
+            return f"a {self.dtype} {self.shape} per-leg {self.kind or ''} array".replace("  ", " ")
         return f"a {self.dtype} {self.shape} {self.kind or ''} vector".replace("  ", " ")
 
 
