@@ -16,8 +16,10 @@ import io
 import math
 import textwrap
 import tokenize
+from dataclasses import replace
 
 from rewardspec.dsl.errors import excerpt
+from rewardspec.dsl.fold import value_of
 from rewardspec.dsl.ir import (
     COMPARE,
     PRECEDENCE,
@@ -258,14 +260,17 @@ class ExprGen:
             # torch.clamp takes two numbers or two tensors: one call only for two constant scalar bounds
             if x.t.const or not (lo.t.const and hi.t.const) or lo.t.shape or hi.t.shape:
                 inner = self._minmax("maximum", x, lo, n)
-                return self._minmax("minimum", _Code(inner, n), hi, n)
+                return self._minmax("minimum", _Code(inner, replace(n.t, const=x.t.const and lo.t.const)), hi, n)
             return f"xp.clamp({self._arg(x, n, True)[0]}, {self.code(lo)}, {self.code(hi)})"
         raise TypeError(f"unknown function {fn}")  # pragma: no cover - the checker rejects these
 
     def _minmax(self, fn: str, a: Node, b: Node, out: Node) -> str:
+        const_a, const_b = _is_const(a), _is_const(b)
+        if const_a and const_b and not isinstance(a, _Code):  # clip(const, const, x): fold the inner half
+            pair = Call(fn, (a, b), t=replace(a.t if a.t.shape else b.t, dtype="float", const=True, value=None))
+            return self.literal(value_of(pair), "float")[0] + expand(pair.t, out.t)
         ca = a.code if isinstance(a, _Code) else self._arg(a, out, True)[0]
         cb = self._arg(b, out, True)[0]
-        const_a, const_b = _is_const(a), _is_const(b)
         if self.target == "torch" and (const_a or const_b):
             arr, c = (cb, ca) if const_a else (ca, cb)
             return f"xp.clamp({arr}, {'max' if fn == 'minimum' else 'min'}={c})"
@@ -278,8 +283,8 @@ ELEMENTWISE_CODE = ("square", "abs", "exp", "log", "sqrt", "tanh", "sin", "cos",
 class _Code:
     """Already generated code standing in for a node (used to nest clip's two halves)."""
 
-    def __init__(self, code: str, like: Node):
-        self.code, self.t = code, like.t
+    def __init__(self, code: str, t: Type):
+        self.code, self.t = code, t
 
 
 def expand(operand: Type, out: Type) -> str:
