@@ -5,6 +5,8 @@
 #   - yaw rate is commanded directly (legged_gym's default derives it from a heading command);
 #   - "base contact" termination is written geometrically: trunk origin below 0.15 m or tilted > 60 deg;
 #   - dof_pos_limits (-10) needs the URDF soft limits, which are not a state field: left out.
+# feet_air_time and dof_acc were added after policies/a1_flat_walk.pt was trained: that checkpoint was
+# trained without them (they change the reward only, not the observation, so it still loads and plays).
 name: a1_flat_walk
 robot: a1
 episode_s: 20.0
@@ -45,6 +47,8 @@ commands:                       # legged_gym command ranges, resampled every 10 
 
 params:
   tracking_sigma: 0.25
+  air_time_target: 0.5          # s: legged_gym pays flights longer than 0.5 s, penalises shorter ones
+  min_command_norm: 0.1         # m/s: below this planar command legged_gym pays no air time
   min_base_height: 0.15         # m: trunk origin this low = trunk on the ground
   min_uprightness: 0.5          # -projected_gravity.z = cos(tilt); 0.5 = 60 deg
 
@@ -73,6 +77,16 @@ rewards:
   action_rate:
     expr: sum(square(actions - last_actions))
     scale: -0.01
+  # Penalise joint accelerations (finite difference of the joint velocities over one policy step).
+  dof_acc:
+    expr: sum(square((last_dof_vel - dof_vel) / dt))
+    scale: -2.5e-7
+  # Pay each touchdown for its flight time beyond 0.5 s, only while a planar velocity is commanded.
+  feet_air_time:
+    expr: >-
+      sum((foot_air_time - air_time_target) * foot_first_contact)
+      * (sqrt(square(commands.vel_x) + square(commands.vel_y)) > min_command_norm)
+    scale: 1.0
   # Penalise thigh, calf and trunk contacts.
   collision:
     expr: undesired_contacts

@@ -44,7 +44,7 @@ def _to_torch(d):
 
 def test_specs_present():
     names = {p.name for p in SPECS}
-    assert {"plain.yaml", "stairs.yaml"} <= names and len(names) >= 3
+    assert {"plain.yaml", "stairs.yaml", "a1_flat_walk.yaml", "trot.yaml", "pronk.yaml"} <= names
 
 
 @pytest.mark.parametrize("name", [p.name for p in SPECS])

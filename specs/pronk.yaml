@@ -1,0 +1,129 @@
+# A pronk: all four feet leave and strike the ground together, hopping at 2.5 Hz with a flight phase in
+# every cycle, while the A1 creeps forward at a commanded speed.  The hop clock (sin/cos) is part of the
+# observation.  Standing pose, control and penalties as specs/trot.yaml; vertical velocity is not penalised
+# (a hop needs it).
+name: pronk
+robot: a1
+episode_s: 20.0
+reward_clip_min: 0.0            # legged_gym only_positive_rewards
+
+control:                        # legged_gym A1: P control, stiffness 20, damping 0.5, 4 x 5 ms
+  sim_dt: 0.005
+  decimation: 4
+  kp: 20.0
+  kd: 0.5
+  action_scale: 0.25
+
+init:
+  base_quat: {wxyz: [1.0, 0.0, 0.0, 0.0]}
+  base_pos: [0.0, 0.0, auto]
+  joints:                       # legged_gym A1 default_joint_angles
+    FR_hip: -0.1
+    FR_thigh: 0.8
+    FR_calf: -1.5
+    FL_hip: 0.1
+    FL_thigh: 0.8
+    FL_calf: -1.5
+    RR_hip: -0.1
+    RR_thigh: 1.0
+    RR_calf: -1.5
+    RL_hip: 0.1
+    RL_thigh: 1.0
+    RL_calf: -1.5
+  base_yaw_noise: 3.14159
+  base_vel_noise: 0.2
+
+commands:
+  vel_x: {range: [0.0, 0.6], resample_s: 10.0}   # m/s forward (body x)
+
+params:
+  hop_freq: 2.5                 # Hz: one hop every 0.4 s
+  duty_factor: 0.6              # fraction of the cycle on the ground: 0.24 s stance, 0.16 s flight
+  flight_target: 0.12           # s: touchdowns after a shorter flight are penalised
+  tracking_sigma: 0.25
+  min_base_height: 0.15         # m: trunk origin this low = trunk on the ground
+  min_uprightness: 0.5          # -projected_gravity.z = cos(tilt); 0.5 = 60 deg
+
+rewards:
+  # Go at the commanded forward speed (body x).
+  tracking_lin_vel:
+    expr: exp(-square(commands.vel_x - base_lin_vel.x) / tracking_sigma)
+    scale: 1.0
+  # Go straight: no sideways drift, no turning.
+  straight:
+    expr: exp(-(square(base_lin_vel.y) + square(base_ang_vel.z)) / tracking_sigma)
+    scale: 0.5
+  # Every foot in contact exactly in the stance part of the hop cycle (fraction of feet right).
+  hop_phase:
+    expr: mean((foot_contact > 0.5) == (mod(hop_freq * episode_time, 1.0) < duty_factor))
+    scale: 1.0
+  # All four feet together: penalise each foot's contact differing from the mean contact.
+  feet_together:
+    expr: sum(square(foot_contact - mean(foot_contact)))
+    scale: -0.5
+  # Flight time: paid for every step with all four feet in the air.
+  flight:
+    expr: all(foot_contact < 0.5)
+    scale: 1.0
+  # Pay each touchdown for its flight beyond 0.12 s (legged_gym's feet_air_time form).
+  feet_air_time:
+    expr: sum((foot_air_time - flight_target) * foot_first_contact)
+    scale: 1.0
+  # Penalise feet sliding while in contact (planar foot speed squared).
+  feet_slip:
+    expr: sum(foot_contact * sum(square(foot_vel.xy)))
+    scale: -0.04
+  # Penalise roll and pitch rates.
+  ang_vel_xy:
+    expr: sum(square(base_ang_vel.xy))
+    scale: -0.05
+  # Keep the trunk level (gravity along body -z).
+  orientation:
+    expr: sum(square(projected_gravity.xy))
+    scale: -0.5
+  # Penalise joint torques.
+  torques:
+    expr: sum(square(torques))
+    scale: -0.0002
+  # Penalise joint accelerations (a hop needs some: half legged_gym's weight).
+  dof_acc:
+    expr: sum(square((last_dof_vel - dof_vel) / dt))
+    scale: -1.25e-7
+  # Penalise action changes.
+  action_rate:
+    expr: sum(square(actions - last_actions))
+    scale: -0.01
+  # Penalise thigh, calf and trunk contacts.
+  collision:
+    expr: undesired_contacts
+    scale: -1.0
+
+terminations:
+  # Trunk on the ground or tilted past 60 degrees.
+  fallen:
+    expr: -projected_gravity.z < min_uprightness or base_height < min_base_height
+
+observations:
+  policy:                       # legged_gym's default layout with the hop clock after the command
+    - {name: projected_gravity, expr: projected_gravity, noise: 0.05}
+    - {name: base_ang_vel, expr: base_ang_vel, scale: 0.25, noise: 0.2}
+    - {name: vel_x, expr: commands.vel_x}
+    - {name: clock_sin, expr: "sin(2.0 * pi * hop_freq * episode_time)"}
+    - {name: clock_cos, expr: "cos(2.0 * pi * hop_freq * episode_time)"}
+    - {name: dof_pos, expr: dof_pos - default_dof_pos, noise: 0.01}
+    - {name: dof_vel, expr: dof_vel, scale: 0.05, noise: 1.5}
+    - {name: actions, expr: actions}
+
+metrics:
+  forward_speed: base_lin_vel.x     # what rma eval reports as the speed ...
+  tracking: commands.vel_x          # ... and what it is held against
+
+terrain:
+  type: plane
+  curriculum: false
+
+randomization:                  # as specs/trot.yaml
+  friction: [0.5, 1.25]
+  motor_strength: [0.9, 1.1]
+  kp_factor: [0.9, 1.1]
+  kd_factor: [0.9, 1.1]
