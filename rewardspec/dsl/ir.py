@@ -102,7 +102,7 @@ class Dt(Node):
 
 @dataclass(frozen=True)
 class Swizzle(Node):
-    """``base.xy``: components of an xyz/wxyz vector."""
+    """``base.xy``: components of an xyz/wxyz vector (the last axis of a per-leg xyz array)."""
 
     base: Node
     comps: str
@@ -113,13 +113,13 @@ class Swizzle(Node):
 
 @dataclass(frozen=True)
 class Index(Node):
-    """``base[selector]``: joints or legs by name or group."""
+    """``base[selector]``: joints or legs by name or group (the rows of a per-leg ``(r, k)`` array)."""
 
     base: Node
     selector: str
     col: int | None = _meta()
     t: Type | None = _meta()
-    positions: tuple[int, ...] = field(default=(), compare=False, repr=False)  # into the base's last axis
+    positions: tuple[int, ...] = field(default=(), compare=False, repr=False)  # last axis; rows of an (r, k) base
 
 
 @dataclass(frozen=True)
