@@ -48,9 +48,11 @@ def check_compatible(ckpt: dict, env, path: str) -> None:
         raise RMAError(f"{path}: trained with commands {ckpt['commands']}, the spec has {env.command_names}")
     layout = [list(entry) for entry in env.obs_layout]
     if ckpt.get("obs_layout") is not None and [list(e) for e in ckpt["obs_layout"]] != layout:
-        names = ", ".join(f"{e[0]}[{e[1]}]" for e in ckpt["obs_layout"])
-        raise RMAError(f"{path}: trained on the observation layout ({names}); this spec's is "
-                       f"({', '.join(f'{e[0]}[{e[1]}]' for e in layout)})")
+        def text(entries) -> str:  # name[size]*scale~noise of each entry
+            return ", ".join(f"{e[0]}[{e[1]}]*{e[2]:g}~{e[3]:g}" for e in entries)
+
+        raise RMAError(f"{path}: trained on the observation layout ({text(ckpt['obs_layout'])}); this spec's is "
+                       f"({text(layout)})")
     if ckpt["obs_dim"] != env.obs_dim or ckpt["factor_dim"] != env.factor_dim:
         raise RMAError(f"{path}: obs/factor sizes {ckpt['obs_dim']}/{ckpt['factor_dim']} != "
                        f"{env.obs_dim}/{env.factor_dim} of this spec")

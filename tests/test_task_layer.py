@@ -163,3 +163,18 @@ def test_metrics_come_from_the_spec_and_retired_settings_are_refused(tmp_path):
     old["env"].update(forward_axis="x", ang_vel_scale=0.25)  # a checkpoint's config from before
     assert from_dict(old).env == EnvConfig()
     assert make_task(compiled, EnvConfig()).tracks
+
+
+def test_eval_refuses_a_checkpoint_trained_on_another_observation_layout(tmp_path):
+    from rma.errors import RMAError
+    from rma.evaluate import check_compatible
+
+    spec, compiled = _spec(tmp_path)
+    env = make_env("torch_mujoco", spec, compiled, 2, 0, "cpu", EnvConfig())
+    layout = [list(entry) for entry in env.obs_layout]
+    ckpt = {"commands": env.command_names, "obs_dim": env.obs_dim, "factor_dim": 19, "obs_layout": layout}
+    check_compatible(ckpt, env, "same.pt")  # the same layout passes
+    layout[-2][2] = 0.1  # dof_vel scaled 0.1 instead of 0.05: same size, another observation
+    with pytest.raises(RMAError, match=r"^other.pt: trained on the observation layout \(projected_gravity\[3\]") as e:
+        check_compatible({**ckpt, "obs_layout": layout}, env, "other.pt")
+    assert "\n" not in str(e.value)
