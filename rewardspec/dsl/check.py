@@ -436,13 +436,7 @@ class _Checker:
                 self.fail(col, f"unknown joint selector '{sel}'" + (did_you_mean(sel, SELECTORS) or
                           " (use a joint name, FR FL RR RL, front hind left right, hips thighs calves)"))
         elif t.kind == "leg" and t.labels is not None and all(lb in schema.LEG_NAMES for lb in t.labels):
-            if sel in schema.JOINT_NAMES or sel in schema.JOINT_GROUPS:
-                self.fail(col, f"'{sel}' selects joints; per-leg values take FR FL RR RL or front hind left right")
-            try:
-                names = tuple(schema.LEG_NAMES[i] for i in schema.leg_indices(sel))
-            except KeyError:
-                hint = did_you_mean(sel, (*schema.LEG_NAMES, *schema.LEG_GROUPS))
-                self.fail(col, f"unknown leg selector '{sel}'" + (hint or " (use FR FL RR RL, front hind left right)"))
+            names = self._leg_names(sel, col)
         elif t.kind in ("xyz", "wxyz"):
             self.fail(col, f"xyz vectors take swizzles (.x, .yz), not [{sel}]")
         elif not t.shape:
@@ -460,16 +454,20 @@ class _Checker:
         nt = Type(shape=shape, kind=t.kind if shape else None, labels=names if shape else None, const=t.const)
         return Index(base, sel, col=col, t=nt, positions=positions)
 
-    def _index_rows(self, base: Node, sel: str, col: int) -> Node:
-        """``foot_vel[FR]`` -> (3,), ``foot_vel[hind]`` -> (2, 3): legs select rows of a per-leg array."""
-        t = base.t
+    def _leg_names(self, sel: str, col: int) -> tuple[str, ...]:
+        """The legs a selector names (``FR`` .. ``RL``, ``front`` ..), or a located error."""
         if sel in schema.JOINT_NAMES or sel in schema.JOINT_GROUPS:
             self.fail(col, f"'{sel}' selects joints; per-leg values take FR FL RR RL or front hind left right")
         try:
-            names = tuple(schema.LEG_NAMES[i] for i in schema.leg_indices(sel))
+            return tuple(schema.LEG_NAMES[i] for i in schema.leg_indices(sel))
         except KeyError:
             hint = did_you_mean(sel, (*schema.LEG_NAMES, *schema.LEG_GROUPS))
             self.fail(col, f"unknown leg selector '{sel}'" + (hint or " (use FR FL RR RL, front hind left right)"))
+
+    def _index_rows(self, base: Node, sel: str, col: int) -> Node:
+        """``foot_vel[FR]`` -> (3,), ``foot_vel[hind]`` -> (2, 3): legs select rows of a per-leg array."""
+        t = base.t
+        names = self._leg_names(sel, col)
         if t.rows is None:
             self.fail(col, f"[{sel}]: cannot index a combined array; index each field before combining")
         missing = [nm for nm in names if nm not in t.rows]
