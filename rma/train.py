@@ -107,9 +107,9 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
     lock = None
     try:
         device = rank_device(cfg.device, dist)
+        spec, compiled = load_spec(cfg.spec)  # a bad spec fails before anything is written (no empty run dir)
         lock = _claim_on_main(cfg, resume, dist, device)
         set_torch_threads(cfg.torch_threads, device)
-        spec, compiled = load_spec(cfg.spec)
         ckpt = None
         if resume:
             ckpt = checkpoint.load(os.path.join(resume, "checkpoints", "latest.pt"))
