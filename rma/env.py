@@ -72,6 +72,22 @@ class StepwiseDriver:
         """The canonical state after the last step's resets."""
         return self.engine.state(None)
 
+    def ts_torch(self):
+        """The task state after the last step (torch already)."""
+        return self.ts
+
+    def factors(self) -> torch.Tensor:
+        """Env factors of the current envs."""
+        return self.engine.env_factors(None)
+
+    def spawn_levels(self) -> torch.Tensor:
+        """Spawn rings, long (N,)."""
+        return self.engine.spawn_level(None).long()
+
+    def write_spawn(self, levels: torch.Tensor) -> None:
+        """Set every env's spawn ring."""
+        self.engine.set_spawn_level(None, levels.float())
+
     def rng_state(self):
         """The driver's RNG state (for checkpoints)."""
         return self.generator.get_state()
@@ -191,7 +207,7 @@ class RMAEnv:
 
     def factors(self) -> torch.Tensor:
         """Privileged env factors e_t (N, 19) of the current envs."""
-        return self.driver.factors() if self.fused else self.driver.engine.env_factors(None)
+        return self.driver.factors()
 
     @property
     def state(self) -> dict[str, torch.Tensor]:
@@ -208,14 +224,11 @@ class RMAEnv:
 
     def spawn_levels(self) -> torch.Tensor:
         """Every env's curriculum spawn ring, long (N,)."""
-        return self.driver.spawn_levels() if self.fused else self.driver.engine.spawn_level(None).long()
+        return self.driver.spawn_levels()
 
     def write_spawn(self, levels: torch.Tensor) -> None:
         """Set every env's spawn ring (long (N,)), used at its next reset."""
-        if self.fused:
-            self.driver.write_spawn(levels)
-        else:
-            self.driver.engine.set_spawn_level(None, levels.float())
+        self.driver.write_spawn(levels)
 
     def hold_command(self, name: str, value: float) -> None:
         """Hold command ``name`` at ``value`` in every episode (eval); call before :meth:`reset`."""
@@ -246,5 +259,5 @@ class RMAEnv:
         self._ring[:, self._head + self.history_len] = obs
 
     def _sync_task_views(self) -> None:
-        ts = self.driver.ts_torch() if self.fused else self.driver.ts
+        ts = self.driver.ts_torch()
         self.episode_length, self.commands = ts.episode_length, ts.commands

@@ -112,8 +112,9 @@ class FusedDriver:
     def _jax(self, t: torch.Tensor):
         return self.jax.dlpack.from_dlpack(t.detach().contiguous())
 
-    def unpack(self, packed: torch.Tensor, counts: torch.Tensor | None = None) -> StepOut:
-        """Torch views of a packed ``(..., N, K)`` buffer as a :class:`StepOut` (bools re-made)."""
+    def unpack(self, packed: torch.Tensor, counts: torch.Tensor) -> tuple[StepOut, TaskView]:
+        """Torch views of a packed ``(..., N, K)`` buffer and its non-finite ``counts`` ``(..., T + D)``:
+        the :class:`StepOut` (bools re-made) and the :class:`TaskView` after each step."""
         views, col = {}, 0
         for name, width in self.columns:
             v = packed[..., col:col + width]
@@ -123,11 +124,9 @@ class FusedDriver:
             elif width == 1 and name not in ("ep_terms", "commands"):
                 v = v[..., 0]
             views[name] = v
-        self._view = TaskView(views.pop("episode_length"), views.pop("commands"))
+        view = TaskView(views.pop("episode_length"), views.pop("commands"))
         t = len(self.task.term_names)
-        bad_terms = counts[..., :t] if counts is not None else torch.zeros(t, device=packed.device)
-        bad_obs = counts[..., t:] if counts is not None else torch.zeros(self.task.obs_dim, device=packed.device)
-        return StepOut(**views, terms=None, bad_terms=bad_terms, bad_obs_columns=bad_obs)
+        return StepOut(**views, terms=None, bad_terms=counts[..., :t], bad_obs_columns=counts[..., t:]), view
 
     def reset(self):
         """Every env fresh (from the backend's current state); ``(obs, factors)`` as torch views."""
@@ -146,7 +145,7 @@ class FusedDriver:
         self._es, self._ts, self._key, packed, counts = self._jit_step(self._es, self._ts, self._key,
                                                                        self._jax(actions.float()))
         self.backend.env_state = self._es
-        out = self.unpack(self._torch(packed), self._torch(counts))
+        out, self._view = self.unpack(self._torch(packed), self._torch(counts))
         self._factors, self._last_obs = out.factors, out.obs
         return out
 
@@ -211,7 +210,8 @@ class FusedDriver:
         (self._es, self._ts, self._key, last_obs, last_factors), ys, counts = fn(carry, params)
         self.backend.env_state = self._es
         ys, counts = self._torch(ys), self._torch(counts)
-        out = self.unpack(ys[..., :self.width], counts)
+        out, view = self.unpack(ys[..., :self.width], counts)
+        self._view = TaskView(view.episode_length[-1], view.commands[-1])  # after the rollout's last step
         a = NUM_ACTIONS
         rest = ys[..., self.width:]
         extra = {"actions": rest[..., :a], "log_prob": rest[..., a], "value": rest[..., a + 1],
@@ -293,14 +293,15 @@ def policy_forward(jnp, params: dict, obs, factors, act: str, clip: float):
     return mean, value
 
 
-def jax_uniform_source(seed: int, num_envs: int, num_uniforms: int, device, acting: bool = False):
+def jax_uniform_source(seed, num_envs: int, num_uniforms: int, device, acting: bool = False):
     """The fused driver's per-step uniform draws as a torch callable, for a step-by-step twin (tests).
 
-    ``acting``: the key chain of :meth:`FusedDriver.rollout`, which also splits off the action noise.
+    ``seed`` an int (as the driver's) or a JAX key to continue from; ``acting``: the key chain of
+    :meth:`FusedDriver.rollout`, which also splits off the action noise.
     """
     import jax
 
-    state = {"key": jax.random.PRNGKey(int(seed))}
+    state = {"key": jax.random.PRNGKey(seed) if isinstance(seed, int) else seed}
 
     def draw() -> torch.Tensor:
         if acting:

@@ -92,13 +92,7 @@ class PPO:
                          valid: torch.Tensor | None = None) -> None:
         """Store the step's rewards/dones/validity; bootstrap time-outs with V(s_t) as rsl_rl does."""
         s, t = self.storage, self.storage.step
-        # a time-out is not a failure: add the discounted value the episode would have gone on to earn
-        reward = rewards + self.cfg.gamma * s.values[t] * time_outs.float()
-        if valid is None:
-            valid = torch.ones(dones.shape, dtype=torch.bool, device=dones.device)
-        s.rewards[t] = torch.where(valid, reward, 0.0)  # an invalid reward never reaches the returns
-        s.dones[t] = torch.where(valid, dones.float(), 1.0)  # an invalid step ended (reset) its episode
-        s.valid[t] = valid.float()
+        self._store_outcome(t, s.values[t], rewards, dones, time_outs, valid)
         s.step += 1
 
     @torch.no_grad()
@@ -114,14 +108,19 @@ class PPO:
         s.values.copy_(values)
         s.mu.copy_(mu)
         s.sigma.copy_(sigma)
+        self._store_outcome(slice(None), values, rewards, dones, time_outs, valid)
+        s.step = s.num_steps
+
+    def _store_outcome(self, at, values, rewards, dones, time_outs, valid) -> None:
+        """Rewards, dones and validity into storage rows ``at`` (one step ``t``, or every step)."""
+        s = self.storage
         # a time-out is not a failure: add the discounted value the episode would have gone on to earn
         reward = rewards + self.cfg.gamma * values * time_outs.float()
         if valid is None:
             valid = torch.ones(dones.shape, dtype=torch.bool, device=dones.device)
-        s.rewards.copy_(torch.where(valid, reward, 0.0))  # an invalid reward never reaches the returns
-        s.dones.copy_(torch.where(valid, dones.float(), 1.0))  # an invalid step ended (reset) its episode
-        s.valid.copy_(valid.float())
-        s.step = s.num_steps
+        s.rewards[at] = torch.where(valid, reward, 0.0)  # an invalid reward never reaches the returns
+        s.dones[at] = torch.where(valid, dones.float(), 1.0)  # an invalid step ended (reset) its episode
+        s.valid[at] = valid.float()
 
     @torch.no_grad()
     def compute_returns(self, last_obs: torch.Tensor, last_factors: torch.Tensor) -> None:

@@ -67,14 +67,11 @@ def test_fused_rollout_replays_step_by_step(twins):
                                                                          encoder_hidden=(16,)))
     norm_o, norm_f = RunningNormalizer(fused.obs_dim, clip=100.0), RunningNormalizer(19, clip=100.0)
     fused.driver._key = fused.driver.jax.random.PRNGKey(5)
-    stepwise.driver.uniform = jax_uniform_source(5, N, stepwise.task.num_uniforms, "cpu", acting=True)
     obs_f, _ = fused.reset()
     # the reset draws once without an action split: replay that draw with a plain source, then switch
-    plain = jax_uniform_source(5, N, stepwise.task.num_uniforms, "cpu")
-    stepwise.driver.uniform = plain
+    stepwise.driver.uniform = jax_uniform_source(5, N, stepwise.task.num_uniforms, "cpu")
     _close(obs_f, stepwise.reset()[0], "first obs")
-    key = fused.driver._key
-    stepwise.driver.uniform = _chain_from(key, stepwise.task.num_uniforms)
+    stepwise.driver.uniform = jax_uniform_source(fused.driver._key, N, stepwise.task.num_uniforms, "cpu", acting=True)
     out, extra, last_obs, _ = fused.driver.rollout(jax_policy_params(model, norm_o, norm_f), 6, "elu", 100.0)
     for t in range(6):
         s = stepwise.step(extra["actions"][t])
@@ -82,20 +79,6 @@ def test_fused_rollout_replays_step_by_step(twins):
         _close(out.reward[t], s.rewards, f"rollout step {t} reward")
         assert torch.equal(out.done[t], s.dones)
     _close(last_obs, s.obs, "last obs")
-
-
-def _chain_from(key, k):
-    """The rollout's per-step draws continuing from the driver's key."""
-    import jax
-
-    state = {"key": key}
-
-    def draw():
-        state["key"], _ = jax.random.split(state["key"])  # the action noise
-        state["key"], sub = jax.random.split(state["key"])
-        return torch.from_dlpack(jax.random.uniform(sub, (N, k), jax.numpy.float32)).clone()
-
-    return draw
 
 
 def test_jax_policy_equals_torch():

@@ -51,8 +51,7 @@ class BackendEngine:
 
     def spawn_level(self, es):
         """The backend's spawn rings as float32 (N,)."""
-        return self._torch.as_tensor(np.asarray(_host(self.backend.spawn_level)), dtype=self._torch.float32,
-                                     device=self.device)
+        return self._torch.as_tensor(self.backend.spawn_level, dtype=self._torch.float32, device=self.device)
 
     def set_spawn_level(self, es, levels):
         """Hand the spawn rings to the backend (an int64 numpy array, the protocol's one storage type)."""
@@ -62,12 +61,6 @@ class BackendEngine:
     def env_factors(self, es):
         """``(N, 19)`` float32 env factors."""
         return self._own(self.backend.env_factors).float()
-
-
-def _host(x):
-    if hasattr(x, "detach"):
-        return x.detach().cpu().numpy()
-    return np.asarray(x)
 
 
 class MjxEngine:
