@@ -43,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--spec", help="rewardspec YAML spec")
     t.add_argument("--phase", choices=("teacher", "student"))
     t.add_argument("--teacher", help="teacher checkpoint or run directory (student phase)")
+    t.add_argument("--init-from", metavar="CKPT",
+                   help="warm start: a teacher checkpoint or run dir whose policy, critic and normalisers "
+                        "(not optimiser or counters) start this run; its observation layout must match")
     t.add_argument("--num-envs", type=int, help="envs per rank (default: 4096 for mjx on cuda, 16-32 on CPU)")
     t.add_argument("--iterations", type=int, help="total iterations of the run (a resumed run continues to it)")
     t.add_argument("--seed", type=int)
@@ -110,7 +113,7 @@ def _run(argv: list[str] | None) -> int:
     if args.cmd == "train":
         from rma.train import train
 
-        flags = {k: getattr(args, k) for k in ("backend", "spec", "phase", "teacher", "num_envs", "iterations",
+        flags = {k: getattr(args, k) for k in ("backend", "spec", "phase", "teacher", "init_from", "num_envs", "iterations",
                                               "seed", "device", "run_dir", "max_minutes", "save_interval")}
         train(flags, args.set, resume=args.resume or "", quiet=args.quiet)
         return 0

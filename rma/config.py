@@ -76,6 +76,7 @@ class TrainConfig:
     spec: str = ""
     phase: str = "teacher"
     teacher: str = ""  # teacher checkpoint (student phase)
+    init_from: str = ""  # teacher checkpoint whose policy, critic and normalisers start this run (warm start)
     num_envs: int = 0  # 0: default for the backend/device
     iterations: int = 100
     seed: int = 1

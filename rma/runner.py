@@ -235,6 +235,12 @@ class TeacherRunner(Loop):
         self.ppo.load_state_dict(ckpt["optimizer"])
         self.restore_common(ckpt)
 
+    def warm_start(self, ckpt: dict) -> None:
+        """Start from another teacher's policy, critic and normalisers (``--init-from``); optimiser, counters fresh."""
+        self.model.load_state_dict(ckpt["model"])
+        self.obs_norm.load_state_dict(ckpt["obs_normalizer"])
+        self.factor_norm.load_state_dict(ckpt["factor_normalizer"])
+
     def payload(self) -> dict:
         """Teacher-specific checkpoint entries."""
         return {"model": self.model.state_dict(), "obs_normalizer": self.obs_norm.state_dict(),

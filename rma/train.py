@@ -25,10 +25,11 @@ from rma.config import (
 )
 from rma.distributed import init, rank_device, shutdown
 from rma.errors import RMAError
+from rma.evaluate import check_compatible
 from rma.logger import RunLogger
 
 # flags copied into the config when given; on --resume they override the stored run config
-_FLAGS = ("backend", "spec", "phase", "teacher", "num_envs", "iterations", "seed", "device", "max_minutes",
+_FLAGS = ("backend", "spec", "phase", "teacher", "init_from", "num_envs", "iterations", "seed", "device", "max_minutes",
           "save_interval")
 
 
@@ -51,6 +52,8 @@ def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> Train
     apply_overrides(cfg, overrides)
     if cfg.phase not in ("teacher", "student"):
         raise RMAError(f"--phase {cfg.phase!r}: choose teacher or student")
+    if cfg.init_from and cfg.phase != "teacher":
+        raise RMAError("--init-from warm-starts a teacher; a student starts from --teacher")
     if cfg.phase == "student" and not cfg.teacher and not resume:
         raise RMAError("--phase student needs --teacher CKPT (a teacher checkpoint)")
     if cfg.iterations < 1 or cfg.save_interval < 1:
@@ -121,6 +124,12 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
             teacher = ckpt if ckpt else checkpoint.load(cfg.teacher)
             inherited = from_dict(teacher["config"])
             cfg.model, cfg.env = inherited.model, inherited.env  # the base policy's networks and observations
+        warm = None
+        if cfg.init_from and not resume:  # a resumed run already holds its own weights
+            warm = checkpoint.load(cfg.init_from)
+            if warm["kind"] != "teacher":
+                raise RMAError(f"--init-from {cfg.init_from}: holds a {warm['kind']} checkpoint, not a teacher")
+            cfg.model = from_dict(warm["config"]).model  # the source's networks, so its weights fit
         seed = cfg.seed + 10007 * dist.rank + start  # each rank (and each resumed segment) its own stream
         torch.manual_seed(seed)
         history = cfg.env.history_len if cfg.phase == "student" else 0  # the teacher never reads a history
@@ -135,6 +144,9 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
             from rma.student import StudentRunner
 
             runner = StudentRunner(cfg, env, dist, logger, t_start, teacher, cfg.teacher)
+        if warm is not None:
+            check_compatible(warm, env, f"--init-from {cfg.init_from}")
+            runner.warm_start(warm)
         if ckpt:
             try:
                 runner.restore(ckpt)

@@ -7,7 +7,8 @@
 #                                        tarball a previous call returned at runs/<spec>-teacher.tgz, carry "runs")
 #   student:<spec>:<minutes>:<num_envs>  student run in runs/<spec>-student from the teacher's latest.pt
 #   eval:<spec>:<phase>                  rma eval, 1024 robots x 20 s, JSON into $OUT
-# $EXTRA is appended to every train/student command line.
+# Steps joined by '+' run at the same time on the one GPU (e.g. an ablation: "train:a:8:2048+train:b:8:2048");
+# their output is prefixed with the step.  $EXTRA is appended to every train/student command line.
 # Example: STEPS="bench:plain:8192 train:a1_flat_walk:5:8192 eval:a1_flat_walk:teacher" bash scripts/gpu_session.sh
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -25,7 +26,8 @@ RMA="python3 -m rma"
 pack() { tar czf "$2" --exclude="$1/checkpoints/model_*.pt" "$1"; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/device.txt"
 echo "commit ${COMMIT:-unknown}" | tee -a "$OUT/device.txt"
-for step in ${STEPS:-bench:plain:8192}; do
+run_step() {
+  local step="$1" kind spec a b mins rd args
   IFS=: read -r kind spec a b <<<"$step"
   echo "=== $step $(date -u +%FT%TZ)"
   case "$kind" in
@@ -49,5 +51,15 @@ for step in ${STEPS:-bench:plain:8192}; do
       timeout 120 $RMA eval --checkpoint "runs/${spec}-${a}/checkpoints/latest.pt" --backend mjx --spec "specs/${spec}.yaml" \
         --num-envs 1024 --seconds 20 --json "$OUT/eval_${spec}_${a}.json" 2>&1 | grep -v warp | tail -30 ;;
   esac
+}
+for group in ${STEPS:-bench:plain:8192}; do
+  if [[ "$group" != *+* ]]; then run_step "$group"; continue; fi
+  IFS=+ read -ra parts <<<"$group"
+  for step in "${parts[@]}"; do run_step "$step" 2>&1 | sed -u "s|^|[$step] |" & done
+  wait
 done
 echo "=== done $(date -u +%FT%TZ)"
+# At most 8 files come back from $OUT: past that, the small ones (logs, JSON, metrics) travel as one logs.tgz.
+if [ "$(find "$OUT" -maxdepth 1 -type f | wc -l)" -gt 8 ]; then
+  (cd "$OUT" && find . -maxdepth 1 -type f ! -name '*.tgz' -printf '%P\n' | tar czf logs.tgz -T - --remove-files)
+fi
