@@ -113,8 +113,9 @@ def _run(argv: list[str] | None) -> int:
     if args.cmd == "train":
         from rma.train import train
 
-        flags = {k: getattr(args, k) for k in ("backend", "spec", "phase", "teacher", "init_from", "num_envs", "iterations",
-                                              "seed", "device", "run_dir", "max_minutes", "save_interval")}
+        flags = {k: getattr(args, k) for k in ("backend", "spec", "phase", "teacher", "init_from", "num_envs",
+                                              "iterations", "seed", "device", "run_dir", "max_minutes",
+                                              "save_interval")}
         train(flags, args.set, resume=args.resume or "", quiet=args.quiet)
         return 0
     if args.cmd == "curve":

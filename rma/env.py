@@ -126,7 +126,8 @@ class RMAEnv:
             self.driver = StepwiseDriver(backend, self.task, self.device, seed)
         self.factor_dim = int(backend.env_factors.shape[-1])
         self.stats = EpisodeStats(self.num_envs, self.term_names, self.device,
-                                  episode_steps=int(self.task.max_episode_length))
+                                  episode_steps=int(self.task.max_episode_length),
+                                  termination_names=self.task.termination_names)
         self.history_len = int(history_len)
         self._ring = torch.zeros(self.num_envs, 2 * self.history_len, self.obs_dim, device=self.device)
         self._head = self.history_len - 1  # index of the newest observation in the ring's first half
@@ -173,6 +174,7 @@ class RMAEnv:
         t = len(self.term_names)
         self.stats.record_episodes(out.done.reshape(-1), out.terminated.reshape(-1), out.time_out.reshape(-1),
                                    out.ep_reward.reshape(-1), out.ep_length.reshape(-1), out.ep_terms.reshape(-1, t))
+        self.stats.record_falls(out.fall_cause.reshape(-1, out.fall_cause.shape[-1]))
         self.nonfinite_terms += out.bad_terms.reshape(-1, len(self.term_names)).sum(0)
         self.nonfinite_obs += out.bad_obs_columns.reshape(-1, self.obs_dim).sum(0)
         self.invalid_steps += out.invalid.sum()

@@ -102,6 +102,7 @@ def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024,
             bar.update()
     running = int((env.episode_length > 0).sum())  # unfinished episodes (not the ones re-spawned just now)
     result = env.stats.read(env.dt, env.tracks, running=running)
+    result.update(env.stats.fall_causes_read())
     result.update(num_envs=env.num_envs, seconds=steps * env.dt, backend=backend, spec=spec_path,
                   checkpoint=ckpt_path, kind=ckpt["kind"], iteration=int(ckpt["iteration"]),
                   nonfinite_resets=int(getattr(env.backend, "num_nonfinite_resets", 0)),
@@ -133,6 +134,12 @@ def format_value(v) -> str:
 def table_rows(result: dict) -> list[tuple[str, str, str]]:
     """``(name, value, note)`` rows of the eval table: headline metrics, then ``reward/<term>`` episode sums."""
     rows = [(k, format_value(result.get(k)), EXPLAIN.get(k, "")) for k in TABLE_KEYS]
+    axes = result.get("falls_by_axis", {})
+    rows += [(f"falls/tipped_about_{a}" if a != "untilted" else "falls/untilted", str(n),
+              "within 30 deg of the initial orientation" if a == "untilted" else f"tipped about body {a}")
+             for a, n in axes.items()]
+    rows += [(f"falls/termination/{t}", str(n), "fired at the fall") for t, n in
+             result.get("falls_by_termination", {}).items()]
     return rows + [(f"reward/{k}", format_value(v), "") for k, v in result["reward_terms"].items()]
 
 

@@ -30,7 +30,8 @@ def _columns(task, factor_dim: int) -> list[tuple[str, int]]:
     d, t, c = task.obs_dim, len(task.term_names), len(task.command_names)
     return [("obs", d), ("factors", factor_dim), ("reward", 1), ("done", 1), ("time_out", 1), ("terminated", 1),
             ("invalid", 1), ("ep_reward", 1), ("ep_length", 1), ("ep_terms", t), ("speed", 1), ("track_error", 1),
-            ("level", 1), ("height_interval", 1), ("episode_length", 1), ("commands", c)]
+            ("level", 1), ("height_interval", 1), ("fall_cause", 4 + len(task.termination_names)),
+            ("episode_length", 1), ("commands", c)]
 
 
 _BOOLS = ("done", "time_out", "terminated", "invalid")

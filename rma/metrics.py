@@ -32,12 +32,16 @@ from __future__ import annotations
 
 import torch
 
+from rewardspec.task.episode import FALL_AXES
+
 
 class EpisodeStats:
     """Masked sums on the device; :meth:`read` does the only host transfer."""
 
-    def __init__(self, num_envs: int, term_names: list[str], device, episode_steps: int = 0):
+    def __init__(self, num_envs: int, term_names: list[str], device, episode_steps: int = 0,
+                 termination_names: tuple[str, ...] | list[str] = ()):
         self.term_names = list(term_names)
+        self.termination_names = list(termination_names)
         self.num_envs, self.device = num_envs, device
         self.episode_steps = int(episode_steps)  # policy steps of a full episode (episode_s / dt); 0: unknown
         self.reset()
@@ -52,6 +56,7 @@ class EpisodeStats:
         self.window_level = torch.zeros(self.num_envs, device=self.device)
         self.window_climb = torch.zeros(self.num_envs, device=self.device)
         self.env_fell = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        self.fall_causes = torch.zeros(len(FALL_AXES) + len(self.termination_names), device=self.device)
 
     def record_step(self, speed, track_err, level, height_interval) -> None:
         """Per-step quantities of every env (speed, |speed - command|, terrain level)."""
@@ -72,6 +77,17 @@ class EpisodeStats:
         self.ep_reward += (ep_reward * d).sum()
         self.ep_length += (ep_length * d).sum()
         self.ep_terms += (ep_terms * d[:, None]).sum(0)
+
+    def record_falls(self, fall_cause) -> None:
+        """Count a step's (or rollout's) falls by tip axis and by termination (``StepOut.fall_cause``, (M, 4 + K))."""
+        self.fall_causes += fall_cause.sum(0)
+
+    def fall_causes_read(self) -> dict:
+        """``falls_by_axis`` and ``falls_by_termination`` counts (a host read)."""
+        counts = [int(v) for v in self.fall_causes.tolist()]
+        k = len(FALL_AXES)
+        return {"falls_by_axis": dict(zip(FALL_AXES, counts[:k], strict=True)),
+                "falls_by_termination": dict(zip(self.termination_names, counts[k:], strict=True))}
 
     def read(self, dt: float, has_command: bool, running: int = 0) -> dict:
         """All metrics as Python numbers (one device-to-host transfer)."""

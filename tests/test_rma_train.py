@@ -121,6 +121,40 @@ def test_resume_continues_iterations_optimizer_and_normalizer(spec_path, teacher
     assert os.path.isfile(os.path.join(teacher, "checkpoints", "model_3.pt"))
 
 
+def test_init_from_copies_weights_and_normalisers_but_starts_fresh(spec_path, teacher, tmp_path):
+    source = checkpoint.load(os.path.join(teacher, "checkpoints", "latest.pt"))
+    run = tmp_path / "warm"
+    # no --set: the source's network sizes are taken, so its weights fit
+    train(flags(spec_path, run, iterations=1, init_from=teacher, save_interval=1), ["ppo.learning_rate=0.0"],
+          quiet=True)
+    warm = checkpoint.load(os.path.join(run, "checkpoints", "latest.pt"))
+    assert warm["iteration"] == 1 and [int(r["iteration"]) for r in rows(run)] == [0]  # counters start at 0
+    for name, value in source["model"].items():  # lr 0: the weights are the source's, unchanged by the update
+        if name != "log_std" and value.dtype.is_floating_point:
+            assert torch.equal(warm["model"][name], value), name
+    updates = 5 * 4  # one fresh iteration of Adam steps, not the source's 2 + 1
+    assert {float(s["step"]) for s in warm["optimizer"]["optimizer"]["state"].values()} == {1.0 * updates}
+    count = float(source["obs_normalizer"]["count"])
+    assert float(warm["obs_normalizer"]["count"]) == count + 8 * 24  # continued from the source's statistics
+    with open(os.path.join(run, "config.json")) as fh:
+        assert json.load(fh)["init_from"] == teacher
+
+
+def test_init_from_refuses_another_layout_and_a_student(spec_path, teacher, tmp_path, capsys):
+    other = yaml.safe_load(open(spec_path))
+    other["commands"] = {"vel_y": {"range": [0.0, 0.0]}}
+    other_path = tmp_path / "other.yaml"
+    other_path.write_text(yaml.safe_dump(other, sort_keys=False))
+    argv = ["train", "--backend", "torch_mujoco", "--spec", str(other_path), "--num-envs", "4", "--iterations", "1",
+            "--run-dir", str(tmp_path / "r1"), "--init-from", teacher]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--init-from" in err and "commands" in err
+    argv = ["train", "--backend", "torch_mujoco", "--spec", spec_path, "--phase", "student", "--teacher", teacher,
+            "--init-from", teacher, "--run-dir", str(tmp_path / "r2")]
+    assert main(argv) == 2 and "warm-starts a teacher" in capsys.readouterr().err
+
+
 def test_resume_keeps_the_curriculum_levels(tmp_path):
     pit = {**STAND, "terrain": {"type": "pit_stairs", "num_levels": 10, "step_height": 0.15, "curriculum": True}}
     spec = tmp_path / "pit.yaml"

@@ -55,6 +55,7 @@ def test_fused_step_equals_stepwise_on_mjx_cpu(twins):
         assert torch.equal(f.dones, s.dones) and torch.equal(f.time_outs, s.time_outs), f"step {t}"
         ended += int(s.dones.sum())
     assert ended >= N  # the comparison covered resets
+    assert fused.stats.fall_causes_read() == stepwise.stats.fall_causes_read()
     mf, ms = fused.stats.read(fused.dt, True), stepwise.stats.read(stepwise.dt, True)
     assert mf.pop("reward_terms") == pytest.approx(ms.pop("reward_terms"), rel=1e-5)
     assert mf == pytest.approx(ms, rel=1e-5)
@@ -128,6 +129,27 @@ def test_a_non_finite_reward_resets_the_env_masks_the_sample_and_names_the_term(
     assert env.read_nonfinite()["by_name"] == {"reward/bad": 3}
     m = env.stats.read(env.dt, True)
     assert m["falls"] == 0 and m["time_outs"] == 0  # neither a fall nor a time-out
+
+
+def test_falls_are_classified_by_tip_axis_and_termination(tmp_path):
+    nose_up = {"xyzw": [0.0, -1.0, 0.0, 1.0]}  # the biped: upright gravity is body -x
+    spec, compiled = _spec(tmp_path, init={**STAND["init"], "base_quat": nose_up},
+                           terminations={"tilted": {"expr": "-projected_gravity.x < 0.5"},
+                                         "low": {"expr": "base_height < 0.2"}})
+    task = make_task(compiled, EnvConfig())
+    assert task.gravity_upright == pytest.approx((-1.0, 0.0, 0.0), abs=1e-9)
+    tip = math.radians(70.0)
+    gravity = torch.tensor([[-math.cos(tip), 0.0, math.sin(tip)],   # gravity into body z: tipped about y
+                            [-math.cos(tip), -math.sin(tip), 0.0],  # into body y: tipped about z
+                            [-1.0, 0.0, 0.0],                       # upright (went down)
+                            [-math.cos(tip), 0.0, -math.sin(tip)]])  # tipped about y, but this env did not fall
+    why = {"tilted": torch.tensor([True, True, False, True]), "low": torch.tensor([False, True, True, False])}
+    cause = task.fall_cause(torch, gravity, why, torch.tensor([True, True, True, False]))
+    #                               x    y    z  untilted tilted low
+    assert cause.tolist() == [[0.0, 1.0, 0.0, 0.0, 1.0, 0.0],
+                              [0.0, 0.0, 1.0, 0.0, 1.0, 1.0],
+                              [0.0, 0.0, 0.0, 1.0, 0.0, 1.0],
+                              [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]]
 
 
 def test_metrics_come_from_the_spec_and_retired_settings_are_refused(tmp_path):

@@ -75,6 +75,24 @@ class StepOut(NamedTuple):
     height_interval: Any  # (N,) stair height
     bad_terms: Any  # (T,) envs whose reward term went non-finite this step
     bad_obs_columns: Any  # (D,) envs whose observation column went non-finite this step
+    fall_cause: Any  # (N, 4 + K) where terminated: one-hot tip axis (FALL_AXES), then each termination that fired
+
+
+FALL_AXES = ("x", "y", "z", "untilted")
+"""How a fall is classified: the body axis the trunk tipped about (the dominant component of the rotation from
+the spec's initial orientation to the fall's, read from gravity in the body frame), or ``untilted`` when it is
+within ``UNTILTED_DEG`` of upright (it went down, or another termination fired, without tipping)."""
+UNTILTED_DEG = 30.0
+
+
+def upright_gravity(spec) -> tuple[float, float, float]:
+    """Gravity's direction in the body frame at the spec's initial orientation (``init.base_quat_wxyz``)."""
+    q = spec.init.base_quat_wxyz
+    n = math.sqrt(sum(c * c for c in q))
+    w, x, y, z = (c / n for c in q)
+    # third row of the rotation matrix body->world is world z in body coordinates; gravity is its negative
+    zb = (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+    return tuple(-c for c in zb)
 
 
 class Task:
@@ -100,6 +118,8 @@ class Task:
         self.num_levels = int(terrain.num_levels) if terrain.type == "pit_stairs" else 0
         self.promote_levels = int(promote_levels)
         self.tracks = "tracking" in spec.metrics  # forward_speed is held against a commanded value
+        self.termination_names = list(spec.terminations)
+        self.gravity_upright = upright_gravity(spec)
         self.obs_layout = tuple(compiled.observation_layout)  # ((name, size, scale, noise), ...)
         self.obs_dim = sum(size for _, size, _, _ in self.obs_layout)
         self.obs_noise = [float(obs_noise) * a for a in compiled.observation_noise]  # uniform +- amplitude, (D,)
@@ -181,8 +201,9 @@ class Task:
             invalid = ~xp.isfinite(like)
             reward = self._clip_total(xp, like * 0.0) * self.dt
         invalid = invalid | (ts.bad_obs > 0.5)  # last step's observation was non-finite: restart now
-        terminated, _ = self.compiled.terminations(state, commands)
+        terminated, why = self.compiled.terminations(state, commands)
         terminated = terminated & ~invalid
+        fall_cause = self.fall_cause(xp, state["projected_gravity"], why, terminated)
         length = ts.episode_length + 1.0
         time_out = (length >= self.max_episode_length) & ~terminated & ~invalid
         done = terminated | time_out | invalid
@@ -197,10 +218,25 @@ class Task:
         parts = dict(terms=stacked, reward=reward, done=done, time_out=time_out, terminated=terminated, invalid=invalid,
                      ep_reward=ep_reward * d, ep_length=length * d, ep_terms=ep_terms * d[:, None],
                      speed=speed, track_error=track, level=level, height_interval=state["height_interval"],
-                     bad_terms=bad_terms)
+                     bad_terms=bad_terms, fall_cause=fall_cause)
         ts = ts._replace(episode_length=length, episode_reward=ep_reward, episode_terms=ep_terms,
                          episode_max_level=xp.maximum(ts.episode_max_level, level))
         return ts, parts
+
+    def fall_cause(self, xp, gravity, why: dict, terminated):
+        """(N, 4 + K) floats, zero where not ``terminated``: the tip axis one-hot (:data:`FALL_AXES`), then the
+        terminations that fired.  The tip axis is the largest component of upright x gravity (body frame)."""
+        g0x, g0y, g0z = self.gravity_upright
+        gx, gy, gz = gravity[:, 0], gravity[:, 1], gravity[:, 2]
+        ax = abs(g0y * gz - g0z * gy)  # |rotation axis| components: sin(tilt) spread over body x, y, z
+        ay = abs(g0z * gx - g0x * gz)
+        az = abs(g0x * gy - g0y * gx)
+        untilted = g0x * gx + g0y * gy + g0z * gz > math.cos(math.radians(UNTILTED_DEG))
+        about_x = ~untilted & (ax >= ay) & (ax >= az)
+        about_y = ~untilted & ~about_x & (ay >= az)
+        about_z = ~untilted & ~about_x & ~about_y
+        fired = [about_x, about_y, about_z, untilted] + [why[n] for n in self.termination_names]
+        return xp.stack([xp.where(f & terminated, 1.0, 0.0) for f in fired], axis=-1)
 
     def _clip_total(self, xp, total):
         clip = self.spec.reward_clip_min

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Pack a commit's code (default HEAD) into .gpu/tree.tar, so a device call runs exactly that commit even while the
+# work tree has uncommitted edits.  Resume tarballs named on the command line (runs/<name>.tgz) travel inside it.
+#   bash scripts/gpu_snapshot.sh [COMMIT] [runs/x-teacher.tgz ...]
+#   run(carry=[".whl", ".whl_src", ".gpu"], command="bash .gpu/run.sh STEPS='...' EXTRA='...'")
+set -euo pipefail
+cd "$(dirname "$0")/.."
+commit="${1:-HEAD}"; shift || true
+mkdir -p .gpu
+grep -qx '/.gpu/' .git/info/exclude 2>/dev/null || echo '/.gpu/' >>.git/info/exclude
+git archive --format=tar -o .gpu/tree.tar "$commit" rewardspec rma scripts specs bench pyproject.toml
+if [ "$#" -gt 0 ]; then tar rf .gpu/tree.tar "$@"; fi
+short="$(git rev-parse --short "$commit")"
+cat >.gpu/run.sh <<RUN
+#!/usr/bin/env bash
+# Unpack the snapshot of $short with the carried wheels and run scripts/gpu_session.sh there; arguments are
+# NAME=VALUE environment settings (STEPS, EXTRA).
+set -euo pipefail
+rm -rf /tmp/tree && mkdir -p /tmp/tree && tar xf .gpu/tree.tar -C /tmp/tree
+cp -r .whl .whl_src /tmp/tree/
+cd /tmp/tree && env COMMIT=$short OUT="\$OUT" "\$@" bash scripts/gpu_session.sh
+RUN
+du -sh .gpu/tree.tar; echo "snapshot of $short in .gpu/"
