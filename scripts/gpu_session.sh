@@ -5,6 +5,7 @@
 #                                        at solver setting it:ls (e.g. bench:plain:8192:1:5, Playground's)
 #   train:<spec>:<minutes>:<num_envs>    fresh or resumed teacher run in runs/<spec>-teacher (resume: put the
 #                                        tarball a previous call returned at runs/<spec>-teacher.tgz, carry "runs")
+#   train:<spec>:<minutes>:<num_envs>:<run>  the same, warm-started (--init-from runs/<run>) in runs/<spec>-warm-teacher
 #   student:<spec>:<minutes>:<num_envs>  student run in runs/<spec>-student from the teacher's latest.pt
 #   eval:<spec>:<phase>                  rma eval, 1024 robots x 20 s, JSON into $OUT
 # Steps joined by '+' run at the same time on the one GPU (e.g. an ablation: "train:a:8:2048+train:b:8:2048");
@@ -27,8 +28,8 @@ pack() { tar czf "$2" --exclude="$1/checkpoints/model_*.pt" "$1"; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/device.txt"
 echo "commit ${COMMIT:-unknown}" | tee -a "$OUT/device.txt"
 run_step() {
-  local step="$1" kind spec a b mins rd args
-  IFS=: read -r kind spec a b <<<"$step"
+  local step="$1" kind spec a b c mins rd args
+  IFS=: read -r kind spec a b c <<<"$step"
   echo "=== $step $(date -u +%FT%TZ)"
   case "$kind" in
     bench)
@@ -36,16 +37,17 @@ run_step() {
         --iterations 3 ${b:+--solver "$b"} --json "$OUT/bench_${spec}_${a:-8192}_${b/:/-}.json" 2>&1 \
         | grep -v warp | tee "$OUT/bench_${spec}_${a:-8192}_${b/:/-}.log" ;;
     train|student)
-      mins="${a:-5}"; rd="runs/${spec}-${kind/train/teacher}"
+      mins="${a:-5}"; rd="runs/${spec}-${c:+warm-}${kind/train/teacher}"
       if [ -f "$rd.tgz" ]; then tar xzf "$rd.tgz"; fi
       if [ -d "$rd" ]; then args=(--resume "$rd");
-      elif [ "$kind" = train ]; then args=(--backend mjx --spec "specs/${spec}.yaml" --run-dir "$rd" --num-envs "${b:-4096}");
+      elif [ "$kind" = train ]; then args=(--backend mjx --spec "specs/${spec}.yaml" --run-dir "$rd" --num-envs "${b:-4096}"
+        ${c:+--init-from "runs/$c"});
       else args=(--backend mjx --spec "specs/${spec}.yaml" --phase student --num-envs "${b:-4096}" \
         --teacher "runs/${spec}-teacher/checkpoints/latest.pt" --run-dir "$rd"); fi
       # shellcheck disable=SC2086  # $EXTRA: extra trainer flags, e.g. EXTRA="--set ppo.learning_rate=3e-4"
       timeout "$(python3 -c "print(int(${mins} * 60 + 90))")" $RMA train "${args[@]}" ${EXTRA:-} --iterations 100000 \
         --max-minutes "$mins" --quiet 2>&1 | grep -v warp | tail -40
-      cp "$rd/metrics.csv" "$OUT/${spec}-${kind}-metrics.csv" 2>/dev/null
+      cp "$rd/metrics.csv" "$OUT/$(basename "$rd")-metrics.csv" 2>/dev/null
       pack "$rd" "$OUT/$(basename "$rd").tgz" ;;
     eval)
       timeout 120 $RMA eval --checkpoint "runs/${spec}-${a}/checkpoints/latest.pt" --backend mjx --spec "specs/${spec}.yaml" \

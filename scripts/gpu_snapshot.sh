@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Pack a commit's code (default HEAD) into .gpu/tree.tar, so a device call runs exactly that commit even while the
-# work tree has uncommitted edits.  Resume tarballs named on the command line (runs/<name>.tgz) travel inside it.
-#   bash scripts/gpu_snapshot.sh [COMMIT] [runs/x-teacher.tgz ...]
+# work tree has uncommitted edits.  Run dirs or resume tarballs named on the command line travel inside it (a run
+# dir without its numbered checkpoints).
+#   bash scripts/gpu_snapshot.sh [COMMIT] [runs/x-teacher.tgz | runs/DIR ...]
 #   run(carry=[".whl", ".whl_src", ".gpu"], command="bash .gpu/run.sh STEPS='...' EXTRA='...'")
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -9,7 +10,7 @@ commit="${1:-HEAD}"; shift || true
 mkdir -p .gpu
 grep -qx '/.gpu/' .git/info/exclude 2>/dev/null || echo '/.gpu/' >>.git/info/exclude
 git archive --format=tar -o .gpu/tree.tar "$commit" rewardspec rma scripts specs bench pyproject.toml
-if [ "$#" -gt 0 ]; then tar rf .gpu/tree.tar "$@"; fi
+if [ "$#" -gt 0 ]; then tar rf .gpu/tree.tar --exclude="checkpoints/model_*.pt" "$@"; fi
 short="$(git rev-parse --short "$commit")"
 cat >.gpu/run.sh <<RUN
 #!/usr/bin/env bash
