@@ -1,4 +1,5 @@
-"""``rma train | eval | play | curve | report`` (console script ``rma``; also ``python -m rma``, ``torchrun -m rma``).
+"""``rma train | eval | play | curve | report | export`` (console script ``rma``; also ``python -m rma``,
+``torchrun -m rma``).
 
 Every user error (bad flag, spec, checkpoint, run directory) is one line on
 stderr, ``rma: error: ...``, with exit status 2.
@@ -34,7 +35,9 @@ def _key_values(items: list[str], flag: str) -> dict[str, float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``rma`` argument parser (train, eval, play, curve, report)."""
+    """The ``rma`` argument parser (train, eval, play, curve, report, export)."""
+    from rma.config import DEFAULT_ITERATIONS
+
     p = _Parser(prog="rma", description="RMA trainer for rewardspec specs on any backend.")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
 
@@ -47,12 +50,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="warm start: a teacher checkpoint or run dir whose policy, critic and normalisers "
                         "(not optimiser or counters) start this run; its observation layout must match")
     t.add_argument("--num-envs", type=int, help="envs per rank (default: 4096 for mjx on cuda, 16-32 on CPU)")
-    t.add_argument("--iterations", type=int, help="total iterations of the run (a resumed run continues to it)")
+    t.add_argument("--iterations", type=int,
+                   help="stop after this many iterations in total (a resumed run continues to its own); default: "
+                        f"no iteration limit with --max-minutes, else {DEFAULT_ITERATIONS}")
     t.add_argument("--seed", type=int)
     t.add_argument("--device", help="torch device of the trainer (default: cuda for mjx if available, else cpu)")
     t.add_argument("--run-dir", help="output directory (default runs/<spec>-<phase>-<time>)")
     t.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint")
-    t.add_argument("--max-minutes", type=float, help="stop cleanly (with a checkpoint) after this wall time")
+    t.add_argument("--max-minutes", type=float,
+                   help="stop cleanly (with a checkpoint) after this wall time; default: no time limit. Alone, "
+                        "it is the run's only limit; with --iterations, the first one reached ends the run")
     t.add_argument("--save-interval", type=int, help="iterations between kept checkpoints")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="config override, e.g. ppo.learning_rate=3e-4 (repeatable)")
@@ -93,8 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("report", help="one self-contained HTML page of a run",
                        description="One self-contained HTML page of a run: learning curves, a rollout's reward "
-                                   "terms and GIF, the eval table against the spec's targets, the spec, config "
-                                   "and commit.")
+                                   "terms and GIF, the eval table against the RMA report's and this project's "
+                                   "targets, the spec, config and commit.")
     r.add_argument("run_dir", metavar="RUN_DIR", help="run directory (config.json, metrics.csv, checkpoints/)")
     r.add_argument("--checkpoint", help="checkpoint to roll out and evaluate (default RUN_DIR/checkpoints/latest.pt)")
     r.add_argument("--out", required=True, help="FILE.html")
@@ -105,6 +112,20 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--play-seconds", type=float, default=4.0, help="seconds of the rollout GIF (default 4)")
     r.add_argument("--eval-json", help="use this rma eval JSON instead of running an eval")
     r.add_argument("--device", default="", help="torch device (default: cuda for mjx if available, else cpu)")
+
+    x = sub.add_parser("export", help="a deployable policy file plus its manifest (policy.json)",
+                       description="Write DIR/policy.onnx or DIR/policy.pt (raw observation history in, action "
+                                   "out, normaliser inside) and DIR/policy.json, all a robot's loop needs "
+                                   "(docs/deploy.md).")
+    x.add_argument("checkpoint", metavar="CKPT_OR_RUN", help="student checkpoint or run directory (its latest.pt)")
+    x.add_argument("--format", required=True, choices=("onnx", "torchscript"), help="policy file format")
+    x.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    x.add_argument("--spec", default="", help="spec the checkpoint was trained on (default: the one its config names)")
+    x.add_argument("--teacher-nominal", action="store_true",
+                   help="export a teacher with z fixed at the nominal env factors (not adaptive; one observation in)")
+    x.add_argument("--with-model", action="store_true",
+                   help="also write the MuJoCo model it was trained on (model.xml)")
+    x.add_argument("--force", action="store_true", help="overwrite files an earlier export left in DIR")
     return p
 
 
@@ -133,6 +154,13 @@ def _run(argv: list[str] | None) -> int:
                      eval_envs=args.eval_envs, eval_seconds=args.eval_seconds, play_seconds=args.play_seconds,
                      eval_json=args.eval_json, device=args.device)
         print(f"rma: wrote {args.out}")
+        return 0
+    if args.cmd == "export":
+        from rma.export import export
+
+        written = export(args.checkpoint, args.format, args.out, spec_path=args.spec,
+                         teacher_nominal=args.teacher_nominal, with_model=args.with_model, force=args.force)
+        print(f"rma: wrote {', '.join(written)}")
         return 0
     from rma.config import default_device
 

@@ -78,19 +78,23 @@ class TrainConfig:
     teacher: str = ""  # teacher checkpoint (student phase)
     init_from: str = ""  # teacher checkpoint whose policy, critic and normalisers start this run (warm start)
     num_envs: int = 0  # 0: default for the backend/device
-    iterations: int = 100
+    iterations: int = 0  # total iterations; 0 = no iteration limit (see DEFAULT_ITERATIONS)
     seed: int = 1
     device: str = ""  # "" : cuda if available for mjx, else cpu
     run_dir: str = ""
     save_interval: int = 50  # iterations between checkpoints
     save_minutes: float = 2.0  # ... or minutes of wall time, whichever comes first
     keep_checkpoints: bool = True  # also keep model_<iteration>.pt every save_interval (else latest.pt only)
-    max_minutes: float = 0.0  # stop cleanly (and checkpoint) after this much wall time; 0 = never
+    max_minutes: float = 0.0  # stop cleanly (and checkpoint) after this much wall time; 0 = no time limit
     torch_threads: int = 0  # torch intra-op threads; 0 = 1 on a CPU device (the simulator owns the cores)
     env: EnvConfig = field(default_factory=EnvConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     student: StudentConfig = field(default_factory=StudentConfig)
+
+
+DEFAULT_ITERATIONS = 100
+"""The iteration limit of a run given neither ``iterations`` nor ``max_minutes`` (``--max-minutes`` alone has none)."""
 
 
 def default_device(backend: str) -> str:

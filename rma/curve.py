@@ -6,8 +6,8 @@ over segments here) and ``<run-dir>/config.json`` for the title (spec,
 backend, checkpoint).  Panels: fall rate, survival, episode length (fraction
 of ``episode_s``), mean reward per step, forward speed, and each reward term's
 mean episode sum (``Episode_Reward/<term>``), against env steps or wall time.
-Iterations in which no episode ended have no fall rate; those points are
-skipped, not drawn as zero.
+An iteration without a fall rate (nothing counted) is skipped, not drawn as
+zero.
 """
 
 from __future__ import annotations
@@ -21,10 +21,22 @@ from rma.errors import RMAError
 from rma.logger import TERM_PREFIX
 
 METRICS = ("fall_rate", "survival", "episode_length_frac", "mean_reward", "forward_speed")
-LABELS = {"fall_rate": "fall rate (falls / ended)", "survival": "survival (envs not fallen)",
+LABELS = {"fall_rate": "fall rate (falls / (falls + time-outs + running))", "survival": "survival (envs not fallen)",
           "episode_length_frac": "episode length / episode_s", "mean_reward": "mean reward per step",
           "forward_speed": "forward speed (m/s)"}
 _LEGACY_TERM_PREFIX = "term/"  # metrics.csv columns of runs logged before Episode_Reward/
+
+
+def term_colors(n: int) -> list[tuple[float, float, float, float]]:
+    """``n`` RGBA colours for reward terms, distinct up to 40 (then repeating): every plot of terms uses these.
+
+    tab10's ten first (tab20's dark half), then tab20's light half, then tab20b's twenty.
+    """
+    import matplotlib
+
+    tab20, tab20b = matplotlib.colormaps["tab20"], matplotlib.colormaps["tab20b"]
+    palette = [tab20(i) for i in range(0, 20, 2)] + [tab20(i) for i in range(1, 20, 2)] + [tab20b(i) for i in range(20)]
+    return [palette[i % len(palette)] for i in range(n)]
 
 
 def _number(text) -> float:
@@ -94,13 +106,16 @@ def plot_curves(run_dirs: list[str], out: str, labels: list[str] | None = None, 
     fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
     panels = list(axes.flat)
     styles = ("-", "--", ":", "-.")
+    names = list(dict.fromkeys(name for c in curves for name in c["terms"]))  # a term keeps its colour in every run
+    color = dict(zip(names, term_colors(len(names)), strict=True))
     for i, (c, label) in enumerate(zip(curves, labels, strict=True)):
         xs = c["steps"] if x == "steps" else [w / 60 for w in c["wall_s"]]
         for ax, key in zip(panels, METRICS, strict=False):
             ax.plot(*_finite(xs, c[key]), label=label, lw=1.2)
         for name, values in c["terms"].items():
             prefix = f"{label}: " if len(curves) > 1 else ""
-            panels[-1].plot(*_finite(xs, values), ls=styles[i % len(styles)], lw=1.0, label=prefix + name)
+            panels[-1].plot(*_finite(xs, values), ls=styles[i % len(styles)], lw=1.0, label=prefix + name,
+                            color=color[name])
     for ax, key in zip(panels, METRICS, strict=False):
         ax.set_ylabel(LABELS[key])
         if not any(not math.isnan(v) for c in curves for v in c[key]):  # e.g. a run logged before this metric

@@ -76,6 +76,10 @@ class StepwiseDriver:
         """The task state after the last step (torch already)."""
         return self.ts
 
+    def episode_sums(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every env's running episode sums so far: reward (N,) and per term (N, T)."""
+        return self.ts.episode_reward, self.ts.episode_terms
+
     def factors(self) -> torch.Tensor:
         """Env factors of the current envs."""
         return self.engine.env_factors(None)
@@ -179,6 +183,16 @@ class RMAEnv:
         self.nonfinite_obs += out.bad_obs_columns.reshape(-1, self.obs_dim).sum(0)
         self.invalid_steps += out.invalid.sum()
         self.recorded_steps += out.invalid.numel()
+
+    def running_episodes(self) -> torch.Tensor:
+        """Envs whose episode is still going after the last step (not just re-spawned): a device scalar."""
+        return (self.driver.ts_torch().episode_length > 0).sum()
+
+    def running_sums(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The running episodes' reward and per-term sums so far, summed over those envs (device; () and (T,))."""
+        live = (self.driver.ts_torch().episode_length > 0).float()
+        reward, terms = self.driver.episode_sums()
+        return (reward * live).sum(), (terms * live[:, None]).sum(0)
 
     def metrics_now(self) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The spec's ``(forward_speed, tracking)`` of the current state (N,), tracking None if undeclared."""

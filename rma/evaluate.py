@@ -7,7 +7,9 @@ simulated time, and is re-spawned when an episode ends.  Metric definitions:
 ``falls`` + ``time_outs`` + ``nonfinite_ends``, ``running`` episodes were
 still going at the end, and ``fall_rate = falls / (falls + time_outs +
 running)`` (a fall probability: an unfinished episode did not fall).  The
-table prints these relations.
+per-term rewards are mean episode sums of the ended episodes, or, when none
+ended, the running episodes' mean sums so far.  The table prints these
+relations.
 """
 
 from __future__ import annotations
@@ -100,8 +102,9 @@ def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024,
         for _ in range(steps):
             env.step(policy(env))
             bar.update()
-    running = int((env.episode_length > 0).sum())  # unfinished episodes (not the ones re-spawned just now)
-    result = env.stats.read(env.dt, env.tracks, running=running)
+    # unfinished episodes (not the ones re-spawned just now); their sums stand in when none ended
+    result = env.stats.read(env.dt, env.tracks, running=env.running_episodes(),
+                            running_sums=env.running_sums())
     result.update(env.stats.fall_causes_read())
     result.update(num_envs=env.num_envs, seconds=steps * env.dt, backend=backend, spec=spec_path,
                   checkpoint=ckpt_path, kind=ckpt["kind"], iteration=int(ckpt["iteration"]),
@@ -119,6 +122,9 @@ EXPLAIN = {
     "survival": "envs that never fell",
     "episode_length_frac": "mean ended-episode length / episode_s",
 }
+# What the episode_reward and reward/<term> sums are means of (the result's reward_terms_over).
+SUMS_OVER = {"ended": "mean episode sum of the ended episodes",
+             "running": "no episode ended: mean sum so far of the running episodes"}
 TABLE_KEYS = ("kind", "backend", "spec", "num_envs", "seconds", "episodes", "falls", "time_outs", "nonfinite_ends",
               "running", "fall_rate", "survival", "episode_length_frac", "forward_speed", "tracking_error",
               "max_terrain_level", "mean_terrain_level", "total_climb_height", "episode_reward")
@@ -140,7 +146,9 @@ def table_rows(result: dict) -> list[tuple[str, str, str]]:
              for a, n in axes.items()]
     rows += [(f"falls/termination/{t}", str(n), "fired at the fall") for t, n in
              result.get("falls_by_termination", {}).items()]
-    return rows + [(f"reward/{k}", format_value(v), "") for k, v in result["reward_terms"].items()]
+    sums = SUMS_OVER.get(result.get("reward_terms_over", "ended"), "")
+    rows = [(k, v, sums if k == "episode_reward" else note) for k, v, note in rows]
+    return rows + [(f"reward/{k}", format_value(v), sums) for k, v in result["reward_terms"].items()]
 
 
 def format_table(result: dict) -> str:

@@ -158,6 +158,10 @@ class FusedDriver:
         """Episode lengths and commands after the last step (torch views)."""
         return self._view
 
+    def episode_sums(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every env's running episode sums so far: reward (N,) and per term (N, T) (torch copies)."""
+        return self._torch(self._ts.episode_reward).clone(), self._torch(self._ts.episode_terms).clone()
+
     def factors(self) -> torch.Tensor:
         """Env factors after the last step."""
         return self._factors

@@ -17,9 +17,10 @@ mean episode sum of each reward term (Isaac Lab's naming); every other metric
 ``<name>`` in the CSV is ``train/<name>`` in TensorBoard.
 
 Progress: on a terminal a tqdm bar (:mod:`rewardspec.progress`) counting
-iterations, or wall-clock seconds when the config has ``max_minutes`` (the
-clock then ends the run, not the iteration cap); elsewhere (logs, CI) a
-plain status line at most every ``_LOG_EVERY_S`` seconds and at the end.
+iterations, or wall-clock seconds when the config has ``max_minutes``;
+elsewhere (logs, CI) a plain status line at most every ``_LOG_EVERY_S``
+seconds and at the end.  Both show both limits, ``—`` for one the run does
+not have: ``rma: train it 120/— 0.1/6 min  ...``.
 """
 
 from __future__ import annotations
@@ -38,6 +39,12 @@ from rma.rundir import atomic_write
 
 TERM_PREFIX = "Episode_Reward/"  # CSV column / TensorBoard tag of each reward term's mean episode sum
 _LOG_EVERY_S = 30.0  # status lines in logs: at most one per this many seconds
+NO_LIMIT = "—"  # status text of a limit (iterations, minutes) the run does not have
+
+
+def limit_text(value: float) -> str:
+    """A run limit as status text: ``6``, ``100``, or :data:`NO_LIMIT` for 0 (none)."""
+    return f"{value:g}" if value else NO_LIMIT
 
 
 def flat_row(iteration: int, metrics: dict) -> dict:
@@ -142,7 +149,7 @@ class RunLogger:
     def _progress(self, iteration: int, m: dict) -> None:
         """Advance the training bar (a terminal) or print a status line at most every ``_LOG_EVERY_S`` (logs)."""
         done = iteration + 1
-        seconds = self.max_minutes > 0  # under --max-minutes the wall clock, not the iteration cap, ends the run
+        seconds = self.max_minutes > 0  # under --max-minutes the bar counts the wall clock (its note: iterations)
         if self._bar is None:
             total = self.max_minutes * 60 if seconds else max(self.total, 1)
             self._bar = Bar(total, "train", unit="it", seconds=seconds, initial=0 if seconds else self.start)
@@ -155,19 +162,17 @@ class RunLogger:
                 parts.append(fmt.format(m[key]))
         if m.get("nonfinite_total"):  # env-steps reset for a NaN/inf, and the name that went non-finite most
             parts.append(f"nonfinite {m['nonfinite_total']} ({next(iter(m.get('nonfinite') or {'?': 0}))})")
-        if seconds:
-            parts.insert(0, f"it {done}/{self.total}")
-        if self._bar.active:
+        iterations = f"it {done}/{limit_text(self.total)}"
+        minutes = f"{float(m.get('wall_s', 0.0)) / 60:.1f}/{limit_text(self.max_minutes)} min"
+        if self._bar.active:  # the bar shows one limit; the note the other
             self._bar.set(float(m.get("wall_s", 0.0))) if seconds else self._bar.set(done)
-            self._bar.note("  ".join(parts))
+            self._bar.note("  ".join(([iterations] if seconds else []) + parts))
             return
         now = time.time()
-        if self._last_line and now - self._last_line < _LOG_EVERY_S and done < self.total:
+        if self._last_line and now - self._last_line < _LOG_EVERY_S and (not self.total or done < self.total):
             return
         self._last_line = now
-        where = f"{float(m.get('wall_s', 0.0)) / 60:.1f}/{self.max_minutes:g} min" if seconds else \
-            f"{done}/{self.total}"
-        print(f"rma: train {where}  " + "  ".join(p for p in parts if not p.startswith("it ")), flush=True)
+        print(f"rma: train {iterations} {minutes}  " + "  ".join(parts), flush=True)
 
     def message(self, text: str) -> None:
         """A line to stdout that does not tear the training bar."""

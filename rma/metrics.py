@@ -6,12 +6,11 @@ Definitions (the same in training logs and ``rma eval``):
   ended in the window, by a spec termination (a fall), by reaching
   ``episode_s`` (a time-out), or restarted because the state or reward went
   non-finite (neither a fall nor a survival).
-* ``fall_rate``: ``falls / (falls + time_outs + running)``.  ``running`` is 0
-  in training (an episode still running when an iteration's window closes is
-  counted in the window where it ends), so there it is falls / (falls +
-  time-outs); ``None`` when no episode fell or timed out.  ``rma eval`` passes ``running=`` the
-  episodes still running when its single window (the whole rollout) closes
-  (they did not fall), so there it is a fall probability.
+* ``fall_rate``: ``falls / (falls + time_outs + running)``, ``running`` the
+  episodes still going when the window closes (they did not fall in it): one
+  iteration's rollout in training, the whole rollout in ``rma eval``.  So an
+  early iteration in which a few envs fell and the rest are still standing is
+  not 100 %; ``None`` only when nothing was counted.
 * ``survival``: fraction of envs with no fall in the window.
 * ``episode_length_frac``: mean length of the episodes that ended, as a
   fraction of ``episode_s`` (1.0: every one timed out); needs
@@ -26,6 +25,9 @@ Definitions (the same in training logs and ``rma eval``):
   ``height_interval`` (m climbed above the pit floor, stair heights only).
 * ``reward_terms``: mean episode sum of each reward term (already ``* dt``)
   over the episodes that ended; ``episode_reward`` the mean of their totals.
+  When none ended and the caller passes the running episodes' sums (``rma
+  eval`` does), their means so far instead (the result's ``reward_terms_over``
+  is then ``running``, else ``ended``).
 """
 
 from __future__ import annotations
@@ -89,17 +91,32 @@ class EpisodeStats:
         return {"falls_by_axis": dict(zip(FALL_AXES, counts[:k], strict=True)),
                 "falls_by_termination": dict(zip(self.termination_names, counts[k:], strict=True))}
 
-    def read(self, dt: float, has_command: bool, running: int = 0) -> dict:
-        """All metrics as Python numbers (one device-to-host transfer)."""
+    def read(self, dt: float, has_command: bool, running=0, running_sums=None) -> dict:
+        """All metrics as Python numbers (one device-to-host transfer).
+
+        ``running``: episodes still going when the window closes (an int or a device scalar, e.g.
+        :meth:`rma.env.RMAEnv.running_episodes`).  ``running_sums``: optional ``(reward, terms)`` device sums
+        (a scalar and ``(T,)``) of those episodes so far; when no episode ended, ``reward_terms`` and
+        ``episode_reward`` are their means over the running episodes (``reward_terms_over`` says which).
+        """
+        t = len(self.term_names)
+        sums = running_sums or (torch.zeros((), device=self.device), torch.zeros(t, device=self.device))
+        live = torch.as_tensor(running, dtype=torch.float32, device=self.device)
         packed = torch.cat([torch.stack([self.ended, self.falls, self.time_outs, self.ep_reward, self.ep_length,
                                          self.steps, self.speed, self.track,
                                          self.window_level.max(), self.window_level.mean(),
-                                         self.window_climb.mean(), self.env_fell.float().mean()]),
-                            self.ep_terms]).tolist()
-        ended, falls, time_outs, ep_reward, ep_length, steps, speed, track, lmax, lmean, climb, fell = packed[:12]
+                                         self.window_climb.mean(), self.env_fell.float().mean(), live,
+                                         sums[0].float()]),
+                            self.ep_terms, sums[1].float()]).tolist()
+        (ended, falls, time_outs, ep_reward, ep_length, steps, speed, track, lmax, lmean, climb, fell, running,
+         live_reward) = packed[:14]
+        ep_terms, live_terms = packed[14:14 + t], packed[14 + t:]
         counted = falls + time_outs + running
         per_ep = max(ended, 1.0)
-        return {
+        over = "ended" if ended or not (running_sums and running) else "running"
+        if over == "running":  # no episode ended: the running episodes' sums so far
+            ep_reward, ep_terms, per_ep = live_reward, live_terms, running
+        out = {
             "episodes": int(ended),
             "falls": int(falls),
             "time_outs": int(time_outs),
@@ -107,7 +124,7 @@ class EpisodeStats:
             "running": int(running),
             "fall_rate": falls / counted if counted else None,
             "survival": 1.0 - fell,
-            "episode_reward": ep_reward / per_ep if ended else None,
+            "episode_reward": ep_reward / per_ep if ended or over == "running" else None,
             "episode_length_s": ep_length * dt / per_ep if ended else None,
             "episode_length_frac": ep_length / per_ep / self.episode_steps if ended and self.episode_steps else None,
             "forward_speed": speed / max(steps, 1.0),
@@ -115,6 +132,9 @@ class EpisodeStats:
             "max_terrain_level": lmax,
             "mean_terrain_level": lmean,
             "total_climb_height": climb,
-            "reward_terms": {n: v / per_ep for n, v in zip(self.term_names, packed[12:], strict=True)}
-            if ended else {n: None for n in self.term_names},
+            "reward_terms": {n: v / per_ep for n, v in zip(self.term_names, ep_terms, strict=True)}
+            if ended or over == "running" else {n: None for n in self.term_names},
         }
+        if running_sums is not None:
+            out["reward_terms_over"] = over
+        return out

@@ -6,8 +6,8 @@ with the spec's terrain and visual meshes, plus a checker floor and a light
 sky for depth) and drawn by ``mujoco.Renderer`` with a tracking camera on the
 trunk.  Every frame carries an overlay: time, forward speed, the speed
 command and the step's reward.  With ``--num-envs N`` the first ``min(N, 4)``
-envs are shown side by side.  Headless rendering needs an offscreen GL:
-``MUJOCO_GL=egl`` (the default this command sets when unset) or ``osmesa``.
+envs are shown side by side.  Rendering is offscreen: ``MUJOCO_GL`` when set,
+else the first of EGL and OSMesa that works here (:mod:`rma.gl`).
 GIFs are written with Pillow; ``.mp4`` needs ``imageio`` with ffmpeg,
 otherwise the command says so.
 """
@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from rewardspec.progress import Bar
+from rma import gl
 from rma.errors import RMAError
 from rma.evaluate import prepare
 
@@ -129,7 +130,7 @@ def _grid(k: int) -> tuple[int, int]:
 
 def render(spec, run: Rollout, width: int, height: int, every: int = 1) -> list[np.ndarray]:
     """RGB frames (height, width, 3) of every ``every``-th pose: one tile per shown env, tracking camera, overlay."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    gl.choose()  # before mujoco is imported here
     import mujoco
 
     from rewardspec.robot import TRUNK_BODY
@@ -141,12 +142,7 @@ def render(spec, run: Rollout, width: int, height: int, every: int = 1) -> list[
     rows, cols = _grid(k)
     tile_w, tile_h = width // cols, height // rows
     data = mujoco.MjData(model)
-    try:
-        renderer = mujoco.Renderer(model, height=tile_h, width=tile_w)
-    except Exception as exc:  # noqa: BLE001 - any GL failure becomes one line
-        gl = os.environ.get("MUJOCO_GL", "")
-        raise RMAError(f"cannot open an offscreen OpenGL context (MUJOCO_GL={gl}): "
-                       f"{str(exc).splitlines()[0][:120]}; try MUJOCO_GL=egl or osmesa") from None
+    renderer = gl.open_renderer(model, tile_h, tile_w)
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING  # lookat follows the trunk's subtree centre of mass
     camera.trackbodyid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, TRUNK_BODY)
@@ -211,10 +207,12 @@ def plot_terms(path: str, run: Rollout, title: str = "") -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from rma.curve import term_colors
+
     t = np.arange(run.terms.shape[0]) * run.dt
     fig, ax = plt.subplots(figsize=(9, 4.5))
-    for i, name in enumerate(run.term_names):
-        ax.plot(t, run.terms[:, i], label=name, lw=1.2)
+    for i, (name, color) in enumerate(zip(run.term_names, term_colors(len(run.term_names)), strict=True)):
+        ax.plot(t, run.terms[:, i], label=name, lw=1.2, color=color)
     for j, end in enumerate(t[run.dones]):
         ax.axvline(end, color="k", ls="--", lw=0.8, label="episode end (env re-spawned)" if j == 0 else None)
     ax.set_xlabel("time (s)")
@@ -239,7 +237,7 @@ def record(ckpt_path: str, backend: str, spec_path: str, seconds: float = 5.0, n
     """Build the env, reset it and roll the checkpoint out for ``seconds``; returns ``(env, Rollout)``."""
     if seconds <= 0:
         raise RMAError(f"--seconds {seconds}: must be > 0")
-    os.environ.setdefault("MUJOCO_GL", "egl")  # before any mujoco import by the backend
+    gl.choose()  # MuJoCo reads MUJOCO_GL when the backend first imports it
     env, policy, _ = prepare(ckpt_path, backend, spec_path, num_envs, device, seed, commands, spawn_level)
     env.reset()
     steps = max(1, int(round(seconds / env.dt)))

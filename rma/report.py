@@ -8,9 +8,8 @@ scripts, no external resources) with:
    above zero, negative below, the total as a line; steps where a term was
    non-finite marked) and a table of each term's share of ``|reward|``;
 3. the eval table (:func:`rma.evaluate.evaluate`, or ``--eval-json``) against
-   the targets: specs have no targets section, so the bar is the RMA report's
-   and the project's targets of issue 5 (``docs/RESULTS.md``), by terrain and
-   policy kind;
+   the bar of :data:`BAR`: the RMA report's numbers and this project's targets
+   (``docs/RESULTS.md``), by terrain and policy kind;
 4. the rollout GIF (:mod:`rma.play`: tracking camera, checker floor, overlay);
 5. the spec text and its compiled terms table (``rewardspec compile``'s summary);
 6. the resolved config and the commit of the code that made the page.
@@ -35,8 +34,9 @@ from rma.errors import RMAError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-# The bar from issue 5 (1024 robots, 20 s episodes, rma eval on MJX): (metric, "<=" or ">=", report, target).
-# report: Kumar et al.'s RMA report; target: this project's. None: no number given.
+# The bar a run is held to (measured with 1024 robots, 20 s episodes, rma eval on MJX; docs/RESULTS.md):
+# (metric, "<=" or ">=", report, target).  report: Kumar et al.'s RMA report; target: this project's.
+# None: no number given.
 BAR = {
     ("plane", "teacher"): [("fall_rate", "<=", 0.02, 0.01), ("tracking_error", "<=", None, 0.2)],
     ("plane", "student"): [("fall_rate", "<=", 0.02, 0.01), ("tracking_error", "<=", None, 0.2)],
@@ -128,12 +128,14 @@ def plot_breakdown(run, title: str) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from rma.curve import term_colors
+
     terms = run.terms
     t = np.arange(terms.shape[0]) * run.dt
     finite = np.isfinite(terms)
     clean = np.where(finite, terms, 0.0)
     fig, ax = plt.subplots(figsize=(10, 5.4))
-    colors = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(run.term_names), 1)))
+    colors = term_colors(len(run.term_names))
     if terms.shape[0]:
         ax.stackplot(t, np.clip(clean, 0, None).T, colors=colors, labels=run.term_names, alpha=0.85, lw=0)
         ax.stackplot(t, np.clip(clean, None, 0).T, colors=colors, alpha=0.85, lw=0)
@@ -236,6 +238,9 @@ def write_report(run_dir: str, out: str, checkpoint: str | None = None, backend:
     if eval_envs < 1 or eval_seconds <= 0 or play_seconds <= 0:
         raise RMAError("--eval-envs must be >= 1 and --eval-seconds/--play-seconds > 0")
     config = load_run(run_dir)
+    from rma import gl
+
+    gl.choose()  # the GIF renders with MuJoCo, which reads MUJOCO_GL when the eval's backend first imports it
     backend = backend or config.get("backend") or "torch_mujoco"
     spec_path = spec or config.get("spec") or ""
     ckpt = checkpoint or os.path.join(run_dir, "checkpoints", "latest.pt")
@@ -268,8 +273,10 @@ def write_report(run_dir: str, out: str, checkpoint: str | None = None, backend:
     parts += ["<h2>Learning curves</h2>", f'<img alt="learning curves" src="{_data_uri(curves, "image/png")}">']
     parts += ["<h2>Eval against the targets</h2>",
               f'<p class="note">{_esc(result.get("num_envs", "?"))} envs, {_esc(_num(result.get("seconds")))} s '
-              f'on {_esc(result.get("backend", backend))}. The spec has no targets section; the bar is the RMA '
-              "report's and this project's targets (issue 5; measured there with 1024 robots, 20 s, MJX).</p>"]
+              f'on {_esc(result.get("backend", backend))}. '
+              "The bar is the RMA report's numbers (Kumar et al., 2021) "
+              "and this project's targets for the terrain and policy kind (docs/RESULTS.md), meant for an eval "
+              "of 1024 robots for 20 s on MJX.</p>"]
     if bar:
         verdict = {True: '<span class="ok">met</span>', False: '<span class="miss">not met</span>', None: "-"}
         parts.append(_table(["metric", "ours", "report", "target", ""],

@@ -58,7 +58,7 @@ class Loop:
         return os.path.join(self.cfg.run_dir, "checkpoints", "latest.pt")
 
     def learn(self) -> dict:
-        """Train until ``cfg.iterations`` (total, counting resumed ones) or ``max_minutes``; returns last metrics."""
+        """Train until ``cfg.iterations`` (total, counting resumed ones; 0: none) or ``max_minutes``; last metrics."""
         steps_per_iter = self.env.num_envs * self.steps_per_env * self.dist.world_size
         try:
             return self._learn(steps_per_iter)
@@ -69,7 +69,7 @@ class Loop:
         cfg = self.cfg
         metrics: dict = {}
         last_save = time.time()
-        while self.iteration < cfg.iterations:
+        while not cfg.iterations or self.iteration < cfg.iterations:  # 0: no iteration limit (max_minutes ends it)
             t0 = time.time()
             metrics = self.train_iteration()
             nonfinite = self.env.read_nonfinite()  # counts since the last read: this iteration's
@@ -87,7 +87,7 @@ class Loop:
             stop = self._agree(stop)
             on_interval = self.iteration % cfg.save_interval == 0
             due = on_interval or time.time() - last_save > cfg.save_minutes * 60
-            if due or stop or self.iteration >= cfg.iterations:
+            if due or stop or 0 < cfg.iterations <= self.iteration:
                 self.save(keep=on_interval and cfg.keep_checkpoints)
                 last_save = time.time()
             if stop:
@@ -263,7 +263,7 @@ class TeacherRunner(Loop):
         t0 = time.perf_counter()
         norms = self._normalizer_copies()  # restored if the rollout has no valid sample
         reward_sum = self.collect()
-        metrics = env.stats.read(env.dt, env.tracks)  # the iteration's one host read (and sync)
+        metrics = env.stats.read(env.dt, env.tracks, running=env.running_episodes())  # one host read (and sync)
         t1 = time.perf_counter()
         losses = self.ppo.update()
         if losses["surrogate"] is None:  # not one valid sample: the iteration leaves the networks as they were

@@ -85,7 +85,7 @@ class StudentRunner(Loop):
             loss_sum += loss.detach()
             reward_sum += step.rewards.sum()
             self.obs, self.factors = step.obs, step.factors
-        metrics = env.stats.read(env.dt, env.tracks)
+        metrics = env.stats.read(env.dt, env.tracks, running=env.running_episodes())
         metrics["latent_mse"] = float(loss_sum) / self.steps_per_env
         metrics["mean_reward"] = float(reward_sum) / (env.num_envs * self.steps_per_env)
         metrics["nonfinite_resets"] = int(getattr(env.backend, "num_nonfinite_resets", 0))

@@ -15,6 +15,7 @@ import torch
 from rma import checkpoint, rundir
 from rma.build import load_spec, make_env
 from rma.config import (
+    DEFAULT_ITERATIONS,
     TrainConfig,
     apply_overrides,
     default_device,
@@ -26,7 +27,7 @@ from rma.config import (
 from rma.distributed import init, rank_device, shutdown
 from rma.errors import RMAError
 from rma.evaluate import check_compatible
-from rma.logger import RunLogger
+from rma.logger import RunLogger, limit_text
 
 # flags copied into the config when given; on --resume they override the stored run config
 _FLAGS = ("backend", "spec", "phase", "teacher", "init_from", "num_envs", "iterations", "seed", "device", "max_minutes",
@@ -34,7 +35,11 @@ _FLAGS = ("backend", "spec", "phase", "teacher", "init_from", "num_envs", "itera
 
 
 def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> TrainConfig:
-    """The run's :class:`TrainConfig`: the stored one when resuming, else defaults; then flags, then ``--set``."""
+    """The run's :class:`TrainConfig`: the stored one when resuming, else defaults; then flags, then ``--set``.
+
+    Limits: ``iterations`` (total) and ``max_minutes`` each apply only when set (a resumed run keeps its
+    stored ones unless flags override them); with neither, the run stops after ``DEFAULT_ITERATIONS``.
+    """
     if resume:
         path = os.path.join(resume, "config.json")
         if not os.path.isfile(path):
@@ -56,8 +61,14 @@ def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> Train
         raise RMAError("--init-from warm-starts a teacher; a student starts from --teacher")
     if cfg.phase == "student" and not cfg.teacher and not resume:
         raise RMAError("--phase student needs --teacher CKPT (a teacher checkpoint)")
-    if cfg.iterations < 1 or cfg.save_interval < 1:
-        raise RMAError("--iterations and save_interval must be >= 1")
+    if (flags.get("iterations") is not None and flags["iterations"] < 1) or cfg.iterations < 0:
+        raise RMAError(f"--iterations {cfg.iterations}: must be >= 1")
+    if cfg.save_interval < 1:
+        raise RMAError(f"save_interval {cfg.save_interval}: must be >= 1")
+    if cfg.max_minutes < 0:
+        raise RMAError(f"--max-minutes {cfg.max_minutes:g}: must be > 0")
+    if not cfg.iterations and not cfg.max_minutes:  # no limit given (nor stored): a finite run, not an endless one
+        cfg.iterations = DEFAULT_ITERATIONS
     cfg.device = cfg.device or default_device(cfg.backend)
     if cfg.device.startswith("cuda") and not torch.cuda.is_available():
         raise RMAError(f"--device {cfg.device}: no CUDA device visible to torch")
@@ -157,7 +168,8 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
                 torch.manual_seed(seed)
         if dist.is_main and not quiet:
             print(f"rma: {cfg.phase} on {cfg.backend} ({device}), {cfg.num_envs} envs x {dist.world_size} "
-                  f"rank(s), iterations {runner.iteration} -> {cfg.iterations}, run dir {cfg.run_dir}", flush=True)
+                  f"rank(s), iterations {runner.iteration} -> {limit_text(cfg.iterations)}, minutes "
+                  f"{limit_text(cfg.max_minutes)}, run dir {cfg.run_dir}", flush=True)
         metrics = runner.learn()
         metrics["iteration"] = runner.iteration
         if dist.world_size > 1:  # no rank may close its links while a peer still finishes the last collective

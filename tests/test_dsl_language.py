@@ -315,8 +315,9 @@ terrain: {{type: hills}}
 """)
     with pytest.raises(SpecError) as info:
         rewardspec.load(bad)
-    assert len(info.value.errors) == 3  # decimation, range, terrain: terms wait for a sound scope
-    assert "(and 2 more: rewardspec check lists them)" in str(info.value)
+    rows = [e.where.rsplit(":", 2)[1] for e in info.value.errors]  # decimation, range, a, b, c, terrain
+    assert rows == ["2", "6", "9", "10", "11", "12"], info.value.lines()  # in one pass: terms too
+    assert "(and 5 more: rewardspec check lists them)" in str(info.value)
     bad.write_text(bad.read_text().replace("decimation: 0", "decimation: 4").replace("[1.0, 0.0]", "[0.0, 1.0]"))
     assert main(["check", str(bad)]) == 1
     lines = capsys.readouterr().err.strip().splitlines()

@@ -79,12 +79,12 @@ def test_a_robot_placed_fallen_counts_as_a_fall(stand_env):
     step = env.step(torch.zeros(4, 12))
     assert step.dones.tolist() == [True, False, False, False] and not step.time_outs.any()
     assert env.episode_length[0] == 0  # re-spawned
-    running = int((env.episode_length > 0).sum())  # as rma eval counts them: env 0 was just re-spawned
-    assert running == 3
+    running = env.running_episodes()  # as rma eval and training count them: env 0 was just re-spawned
+    assert int(running) == 3 == int((env.episode_length > 0).sum())
     m = env.stats.read(env.dt, True, running=running)
     assert m["episodes"] == 1 and m["falls"] == 1 and m["time_outs"] == 0
-    assert m["fall_rate"] == pytest.approx(1 / 4)  # 1 fallen episode out of 1 ended + 3 running
-    assert env.stats.read(env.dt, True)["fall_rate"] == 1.0  # training view: falls / episodes ended
+    assert m["fall_rate"] == pytest.approx(1 / 4)  # 1 fallen episode out of 1 ended + 3 running, not 100 %
+    assert env.stats.read(env.dt, True)["fall_rate"] == 1.0  # without the running ones: falls / episodes ended
 
 
 def test_time_outs_are_not_falls(tmp_path):

@@ -74,7 +74,7 @@ def test_status_lines_in_logs_are_throttled_and_the_clock_counts_under_max_minut
         logger.log(it, {"steps": it, "wall_s": 6.0 + it, "steps_per_s": 1000.0, "fall_rate": 1.0})
     logger.close()
     lines = capsys.readouterr().out.splitlines()
-    assert lines == ["rma: train 0.1/2 min  1,000 steps/s  fall 100%"]  # one line per 30 s, time not iterations
+    assert lines == ["rma: train it 1/100000 0.1/2 min  1,000 steps/s  fall 100%"]  # one line per 30 s, both limits
 
 
 def test_curves_read_runs_logged_before_the_episode_reward_names(tmp_path):

@@ -19,7 +19,8 @@ import re
 from dataclasses import dataclass, field, replace
 
 from rewardspec import state as schema
-from rewardspec.dsl.errors import SpecError, did_you_mean, excerpt, shift_where
+from rewardspec.dsl import shapes
+from rewardspec.dsl.errors import FollowsError, SpecError, did_you_mean, excerpt, shift_where
 from rewardspec.dsl.fold import FLOAT32_MAX, FoldError, value_of
 from rewardspec.dsl.ir import (
     Bin,
@@ -28,10 +29,8 @@ from rewardspec.dsl.ir import (
     Const,
     Dt,
     FieldRef,
-    Index,
     Node,
     ParamRef,
-    Swizzle,
     TermRef,
     Type,
     Unary,
@@ -53,7 +52,7 @@ MAX_EXPR_CHARS = 10_000  # characters of one expression
 MAX_DEPTH = 64  # nesting levels of one expression (a + b + c ... counts one level per operator)
 MAX_DIGITS = 40  # digits of one number literal
 _LONG_NUMBER = re.compile(r"(?<![\w.])\d[\d_]{" + str(MAX_DIGITS) + ",}")
-SELECTORS = (*schema.JOINT_NAMES, *schema.LEG_NAMES, *schema.LEG_GROUPS, *schema.JOINT_GROUPS)
+SELECTORS = shapes.SELECTORS
 
 _OPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**",
         ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!="}
@@ -88,24 +87,30 @@ class Scope:
     A param is a float or a tuple of 3, 4 or 12 floats (see VECTOR_KINDS).
     ``terminations`` maps the names usable as ``terminations.NAME`` to their
     checked IR; None where that is not allowed (inside terminations).
+    ``broken`` names what was declared but failed its own check (params,
+    ``dt``, ``commands.NAME``, ``terminations.NAME``): an expression reading
+    one stops with a :class:`FollowsError`, so the mistake is reported once.
     """
 
     params: dict[str, float | tuple[float, ...]] = field(default_factory=dict)
     commands: tuple[str, ...] = ()
     dt: float = 0.02
     terminations: dict[str, Node] | None = None
+    broken: frozenset[str] = frozenset()
 
 
 def parse(text: str, scope: Scope, where: str = "", context: str = "", exact: bool = True,
-          chars: tuple[str, ...] | None = None) -> Node:
+          chars: tuple[str, ...] | None = None, notes: list[str] | None = None) -> Node:
     """Check ``text`` and return its typed IR; errors are located at ``where`` plus the column inside ``text``.
 
     ``exact`` says whether columns inside ``text`` are also columns in the file
     (one-line YAML scalars); ``chars``, when given, is the file position of
     each character (multi-line scalars); otherwise errors point at the start.
+    ``notes``, when given, receives located remarks (a one-number param used
+    against per-leg values, once per param).
     """
     checker = _Checker(text, scope, where, context, exact)
-    checker.chars = chars
+    checker.chars, checker.notes = chars, notes
     return checker.run()
 
 
@@ -114,16 +119,24 @@ class _Checker:
         self.text, self.scope, self.where, self.context, self.exact = text, scope, where, context, exact
         self.lead = 0  # blanks stripped before parsing; added back to every column
         self.chars: tuple[str, ...] | None = None  # file position of each character, if known
+        self.notes: list[str] | None = None
+        self.noted: set[str] = set()  # params already noted in this expression
 
-    def fail(self, col: int | None, message: str):
-        """Raise at column ``col`` of the parsed text (None: the start of the expression)."""
+    def position(self, col: int | None) -> str:
+        """``file:line:col`` of column ``col`` of the parsed text (None: the start of the expression)."""
         if col is not None:
             col += self.lead
         if self.chars and col is not None:
-            where = self.chars[min(col, len(self.chars) - 1)]
-        else:
-            where = shift_where(self.where, col) if (self.exact and col) else self.where
-        raise SpecError(where, self.context, message)
+            return self.chars[min(col, len(self.chars) - 1)]
+        return shift_where(self.where, col) if (self.exact and col) else self.where
+
+    def fail(self, col: int | None, message: str):
+        """Raise at column ``col`` of the parsed text (None: the start of the expression)."""
+        raise SpecError(self.position(col), self.context, message)
+
+    def follows(self, col: int | None, what: str):
+        """Stop: ``what`` failed its own check, which is reported where it is declared."""
+        raise FollowsError(self.position(col), self.context, f"{what} is broken (reported where declared)")
 
     def run(self) -> Node:
         text = self.text
@@ -203,6 +216,8 @@ class _Checker:
     def v_Name(self, n: ast.Name) -> Node:
         name = n.id
         self._no_dunder(name, n.col_offset)
+        if name in self.scope.broken:
+            self.follows(n.col_offset, f"'{name}'")
         if name in self.scope.params:
             value = self.scope.params[name]
             if isinstance(value, tuple):
@@ -213,7 +228,7 @@ class _Checker:
         if name in schema.FIELDS:
             f = schema.FIELDS[name]
             return FieldRef(name, col=n.col_offset, t=_field_type(f))
-        if name == "dt":
+        if name == "dt":  # (a broken control makes "dt" broken, above)
             return Dt(self.scope.dt, col=n.col_offset, t=Type(const=True, value=float(self.scope.dt)))
         if name in CONSTANTS:
             return Const(CONSTANTS[name], col=n.col_offset, t=Type(const=True, value=CONSTANTS[name]))
@@ -226,10 +241,15 @@ class _Checker:
         if name in SELECTORS:
             self.fail(n.col_offset, f"'{name}' selects joints or legs; use it in brackets, e.g. dof_pos[{name}]")
         known = [*self.scope.params, *schema.FIELDS, "dt"]
-        self.fail(n.col_offset, f"unknown name '{excerpt(name)}'{did_you_mean(name, known)}")
+        hint = did_you_mean(name, known) or (f"; declare it under params: (e.g. params: {{{name}: 0.5}}), or use "
+                                              "a state field (rewardspec schema)" if len(name) <= 40 else "")
+        self.fail(n.col_offset, f"unknown name '{excerpt(name)}'{hint}")
 
     def v_Attribute(self, n: ast.Attribute) -> Node:
         self._no_dunder(n.attr, n.end_col_offset - len(n.attr))
+        if isinstance(n.value, ast.Name) and n.value.id in ("commands", "terminations") \
+                and f"{n.value.id}.{n.attr}" in self.scope.broken:
+            self.follows(n.col_offset, f"'{n.value.id}.{n.attr}'")
         if isinstance(n.value, ast.Name) and n.value.id == "commands":
             cmds = self.scope.commands
             if n.attr not in cmds:
@@ -249,20 +269,28 @@ class _Checker:
             node = terms[n.attr]
             return TermRef(n.attr, node, col=n.col_offset, t=node.t)
         base = self.visit(n.value)
-        return self._swizzle(base, n.attr, n.end_col_offset - len(n.attr))
+        return shapes.swizzle(self.fail, base, n.attr, n.end_col_offset - len(n.attr))
 
     def v_Subscript(self, n: ast.Subscript) -> Node:
         sl = n.slice
-        if not isinstance(sl, ast.Name):
-            if isinstance(sl, ast.Constant) and isinstance(sl.value, (int, float)) and not isinstance(sl.value, bool):
-                self.fail(sl.col_offset, f"index by name, not by number (e.g. dof_pos[RL_thigh]), got [{sl.value}]")
-            if isinstance(sl, ast.Constant) and isinstance(sl.value, str):
-                self.fail(sl.col_offset, f"index by a bare name without quotes: [{sl.value}]")
-            self.fail(getattr(sl, "col_offset", n.col_offset),
-                      "only a joint, leg or group name may go in brackets, e.g. dof_pos[hind]")
-        self._no_dunder(sl.id, sl.col_offset)
+        items = sl.elts if isinstance(sl, ast.Tuple) and sl.elts else [sl]  # foot_contact[FL, RR, RL]
+        for item in items:
+            if not isinstance(item, ast.Name):
+                self._bad_selector(item, n, many=len(items) > 1)
+            self._no_dunder(item.id, item.col_offset)
         base = self.visit(n.value)
-        return self._index(base, sl.id, sl.col_offset)
+        return shapes.index(self.fail, base, [(item.id, item.col_offset) for item in items], items[0].col_offset)
+
+    def _bad_selector(self, sl: ast.AST, n: ast.Subscript, many: bool):
+        if isinstance(sl, ast.Constant) and isinstance(sl.value, (int, float)) and not isinstance(sl.value, bool):
+            self.fail(sl.col_offset, f"index by name, not by number (e.g. dof_pos[RL_thigh]), got "
+                      f"[{excerpt(sl.value)}]")
+        if isinstance(sl, ast.Constant) and isinstance(sl.value, str):
+            self.fail(sl.col_offset, f"index by a bare name without quotes: [{excerpt(sl.value)}]")
+        self.fail(getattr(sl, "col_offset", n.col_offset),
+                  "only joint, leg or group names, separated by commas, may go in brackets, e.g. "
+                  "foot_contact[FL, RR, RL]" if many else
+                  "only a joint, leg or group name may go in brackets, e.g. dof_pos[hind]")
 
     def v_UnaryOp(self, n: ast.UnaryOp) -> Node:
         x = self.visit(n.operand)
@@ -349,136 +377,26 @@ class _Checker:
         return self._folded(Bin(op, a, b, col=col, t=replace(t, dtype="bool")))
 
     def _broadcast(self, col: int, what: str, *xs: Node) -> Type:
-        """Type of combining ``xs`` elementwise (shape, kind, labels); constness is the AND of theirs."""
-        vecs = [x for x in xs if x.t.shape]
-        const = all(x.t.const for x in xs)
-        if not vecs:
-            return Type(const=const)
-        if any(len(x.t.shape) == 2 for x in vecs):
-            return self._broadcast_rows(col, what, vecs, const)
-        first = vecs[0].t
-        kind, labels = first.kind, first.labels
-        for x in vecs[1:]:
-            t = x.t
-            if t.shape != first.shape:
-                self.fail(col, f"'{what}': shapes {first.shape} and {t.shape} do not broadcast")
-            if not _kinds_compatible(first, t):
-                self.fail(col, f"'{what}': cannot combine {first.kind} values with {t.kind} values")
-            if t.labels != labels:
-                labels = None
-            if t.kind != kind:
-                kind = "leg"  # per-leg joint groups (hips, thighs, calves) line up with legs
-        return Type(shape=first.shape, kind=kind, labels=labels, const=const)
+        """Type of combining ``xs`` elementwise (:func:`shapes.broadcast`); notes scalar params met by legs."""
+        t = shapes.broadcast(self.fail, col, what, xs)
+        if self.notes is not None and any(shapes.legs_of(x.t) is not None for x in xs):
+            self._note_scalar_params(xs)
+        return t
 
-    def _broadcast_rows(self, col: int, what: str, vecs: list[Node], const: bool) -> Type:
-        """Type of combining per-leg ``(r, k)`` arrays with vectors: a vector of the array's last-axis kind
-        (xyz) lines up with its last axis, a per-leg vector (legs, or one joint per leg) with its rows."""
-        grid = next(x.t for x in vecs if len(x.t.shape) == 2)
-        rows, labels = grid.rows, grid.labels
-        for x in vecs:
-            t = x.t
-            if len(t.shape) == 2:
-                if t.shape != grid.shape:
-                    self.fail(col, f"'{what}': shapes {grid.shape} and {t.shape} do not broadcast")
-                if t.kind != grid.kind:
-                    self.fail(col, f"'{what}': cannot combine {grid.kind} values with {t.kind} values")
-                rows = rows if t.rows == rows else None
-                labels = labels if t.labels == labels else None
-            elif t.kind == grid.kind:  # e.g. foot_vel * axis_weight: along x y z
-                if t.shape[0] != grid.shape[1]:
-                    self.fail(col, f"'{what}': shapes {t.shape} and {grid.shape} do not broadcast ({t.kind} "
-                              f"vectors line up with the last axis, of {grid.shape[1]})")
-                labels = labels if t.labels == labels else None
-            elif _leg_rows(t) is not False:  # e.g. foot_contact * foot_vel.x: per leg, along the rows
-                if t.shape[0] != grid.shape[0]:
-                    self.fail(col, f"'{what}': shapes {t.shape} and {grid.shape} do not broadcast (a per-leg "
-                              f"vector lines up with the rows, of {grid.shape[0]} legs)")
-                rows = rows if _leg_rows(t) == rows else None  # legs pair up by position, as for vectors
-            else:
-                self.fail(col, f"'{what}': shapes {t.shape} and {grid.shape} do not broadcast (a per-leg "
-                          f"{grid.kind} array combines with per-env scalars, per-leg vectors and {grid.kind} vectors)")
-        return Type(shape=grid.shape, kind=grid.kind, labels=labels, rows=rows, const=const)
-
-    def _swizzle(self, base: Node, comps: str, col: int) -> Node:
-        t = base.t
-        if t.kind not in ("xyz", "wxyz"):
-            if t.kind in ("joint", "leg") and (comps in schema.JOINT_NAMES or comps in SELECTORS):
-                self.fail(col, f"joints and legs are selected with brackets: [{comps}], not .{comps}")
-            if not t.shape:
-                self.fail(col, f"'.{comps}': swizzles apply to xyz/wxyz vectors, not to {t.describe()}")
-            self.fail(col, f"'.{comps}': attribute access is not allowed (swizzles apply to xyz/wxyz vectors only)")
-        labels = t.labels or ()
-        bad = [c for c in comps if c not in labels]
-        if bad or len(set(comps)) != len(comps) or not labels:
-            avail = "".join(labels)
-            self.fail(col, f"bad swizzle '.{comps}' on {t.describe()} with components '{avail}'")
-        positions = tuple(labels.index(c) for c in comps)
-        if len(t.shape) == 2:  # per-leg xyz: swizzle the last axis; one component leaves a per-leg vector
-            if len(comps) == 1:
-                nt = Type(shape=t.shape[:1], kind="leg", labels=t.rows, const=t.const)
-            else:
-                nt = Type(shape=(t.shape[0], len(comps)), kind=t.kind, labels=tuple(comps), rows=t.rows,
-                          const=t.const)
-            return Swizzle(base, comps, col=col, t=nt, positions=positions)
-        shape = () if len(comps) == 1 else (len(comps),)
-        nt = Type(shape=shape, kind=t.kind if shape else None, labels=tuple(comps) if shape else None,
-                  const=t.const)
-        return Swizzle(base, comps, col=col, t=nt, positions=positions)
-
-    def _index(self, base: Node, sel: str, col: int) -> Node:
-        t = base.t
-        if len(t.shape) == 2:
-            return self._index_rows(base, sel, col)
-        if t.kind == "joint":
-            try:
-                names = tuple(schema.JOINT_NAMES[i] for i in schema.joint_indices(sel))
-            except KeyError:
-                self.fail(col, f"unknown joint selector '{sel}'" + (did_you_mean(sel, SELECTORS) or
-                          " (use a joint name, FR FL RR RL, front hind left right, hips thighs calves)"))
-        elif t.kind == "leg" and t.labels is not None and all(lb in schema.LEG_NAMES for lb in t.labels):
-            names = self._leg_names(sel, col)
-        elif t.kind in ("xyz", "wxyz"):
-            self.fail(col, f"xyz vectors take swizzles (.x, .yz), not [{sel}]")
-        elif not t.shape:
-            self.fail(col, f"[{sel}]: cannot index {t.describe()}")
-        else:
-            self.fail(col, f"[{sel}]: cannot index a combined vector; index each field before combining")
-        labels = t.labels
-        if labels is None:
-            self.fail(col, f"[{sel}]: cannot index a combined vector; index each field before combining")
-        missing = [nm for nm in names if nm not in labels]
-        if missing:
-            self.fail(col, f"[{sel}]: {', '.join(missing)} not in this vector (it holds {', '.join(labels)})")
-        positions = tuple(labels.index(nm) for nm in names)
-        shape = () if len(names) == 1 else (len(names),)
-        nt = Type(shape=shape, kind=t.kind if shape else None, labels=names if shape else None, const=t.const)
-        return Index(base, sel, col=col, t=nt, positions=positions)
-
-    def _leg_names(self, sel: str, col: int) -> tuple[str, ...]:
-        """The legs a selector names (``FR`` .. ``RL``, ``front`` ..), or a located error."""
-        if sel in schema.JOINT_NAMES or sel in schema.JOINT_GROUPS:
-            self.fail(col, f"'{sel}' selects joints; per-leg values take FR FL RR RL or front hind left right")
-        try:
-            return tuple(schema.LEG_NAMES[i] for i in schema.leg_indices(sel))
-        except KeyError:
-            hint = did_you_mean(sel, (*schema.LEG_NAMES, *schema.LEG_GROUPS))
-            self.fail(col, f"unknown leg selector '{sel}'" + (hint or " (use FR FL RR RL, front hind left right)"))
-
-    def _index_rows(self, base: Node, sel: str, col: int) -> Node:
-        """``foot_vel[FR]`` -> (3,), ``foot_vel[hind]`` -> (2, 3): legs select rows of a per-leg array."""
-        t = base.t
-        names = self._leg_names(sel, col)
-        if t.rows is None:
-            self.fail(col, f"[{sel}]: cannot index a combined array; index each field before combining")
-        missing = [nm for nm in names if nm not in t.rows]
-        if missing:
-            self.fail(col, f"[{sel}]: {', '.join(missing)} not in this array (its rows are {', '.join(t.rows)})")
-        positions = tuple(t.rows.index(nm) for nm in names)
-        if len(names) == 1:
-            nt = Type(shape=t.shape[1:], kind=t.kind, labels=t.labels, const=t.const)
-        else:
-            nt = Type(shape=(len(names), t.shape[1]), kind=t.kind, labels=t.labels, rows=names, const=t.const)
-        return Index(base, sel, col=col, t=nt, positions=positions)
+    def _note_scalar_params(self, xs):
+        """A located note for each one-number param that meets per-leg values: it is the same for every leg."""
+        legs = next(shapes.legs_of(x.t) for x in xs if shapes.legs_of(x.t) is not None)
+        for x in xs:
+            if x.t.shape:
+                continue
+            for n in shapes.scalar_params(x):
+                if n.name in self.noted:
+                    continue
+                self.noted.add(n.name)
+                on = ", ".join(legs) if legs else "every leg"
+                self.notes.append(f"{self.position(n.col)}: {excerpt(self.context, 64)}: param '{n.name}' is one "
+                                  f"number against per-leg values: {on} all get {n.value:g} (to differ per leg, "
+                                  "write 4 numbers or {FR: .., FL: .., RR: .., RL: ..})")
 
     def _call(self, fn: str, args: tuple[Node, ...], n: ast.Call) -> Node:
         col = n.col_offset
@@ -540,28 +458,3 @@ def _field_type(f: schema.Field) -> Type:
     if f.axis == "leg":
         return Type(shape=f.shape, kind="leg", labels=schema.LEG_NAMES)
     return Type(shape=f.shape)
-
-
-def _leg_rows(t: Type):
-    """The leg of each entry of the 1-D ``t`` when it is per-leg (None: per-leg, legs unknown), else False.
-
-    Per-leg are leg vectors (``foot_contact``, ``foot_vel.z``) and joint
-    selections with one joint per leg (``dof_vel[calves]``)."""
-    if t.kind == "leg":
-        return t.labels if t.labels is not None and all(lb in schema.LEG_NAMES for lb in t.labels) else None
-    if t.kind == "joint" and t.labels is not None:
-        legs = tuple(lb.split("_")[0] for lb in t.labels)
-        if len(set(legs)) == len(legs):
-            return legs
-    return False
-
-
-def _kinds_compatible(a: Type, b: Type) -> bool:
-    if a.kind == b.kind:
-        return True
-    if {a.kind, b.kind} == {"joint", "leg"}:  # e.g. foot_contact * dof_vel[calves]: one joint per leg
-        j, leg = (a, b) if a.kind == "joint" else (b, a)
-        if j.labels is None or leg.labels is None:
-            return False
-        return tuple(lb.split("_")[0] for lb in j.labels) == leg.labels
-    return False

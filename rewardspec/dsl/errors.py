@@ -70,8 +70,16 @@ class SpecError(ValueError):
         return [str(e) for e in self.errors]
 
 
+class FollowsError(SpecError):
+    """A check that cannot go on because of an error reported elsewhere (e.g. an expression reads a param
+    whose own definition failed); :class:`Collector` drops it, so each mistake is reported once."""
+
+
 class Collector:
-    """Collects the errors of independent checks, so that ``rewardspec check`` can report all of them."""
+    """Collects the errors of independent checks, so that ``rewardspec check`` can report all of them.
+
+    A :class:`FollowsError` is not recorded: the error it follows from already is.
+    """
 
     def __init__(self):
         self.found: list[SpecError] = []
@@ -80,9 +88,15 @@ class Collector:
         """``fn()``, or ``default`` after recording its SpecError(s)."""
         try:
             return fn()
-        except SpecError as exc:
-            self.found.extend(exc.errors)
+        except FollowsError:
             return default
+        except SpecError as exc:
+            self.add(exc)
+            return default
+
+    def add(self, err: SpecError):
+        """Record ``err`` (and the errors it carries)."""
+        self.found.extend(e for e in err.errors if not isinstance(e, FollowsError))
 
     def raise_any(self):
         """Raise every error found so far as one SpecError (sorted by file position), if there is any."""

@@ -23,7 +23,7 @@ from dataclasses import replace
 from rewardspec import limits
 from rewardspec import state as schema
 from rewardspec.dsl.check import RESERVED, VECTOR_KINDS, Scope, parse
-from rewardspec.dsl.errors import Collector, SpecError, did_you_mean, excerpt
+from rewardspec.dsl.errors import Collector, FollowsError, SpecError, did_you_mean, excerpt
 from rewardspec.dsl.ir import FieldRef, ParamRef, walk
 from rewardspec.dsl.sections import (
     ROBOTS,
@@ -37,6 +37,8 @@ from rewardspec.dsl.sections import (
     expect_map,
     item_as_map,
     number,
+    split_expression,
+    unknown_keys,
 )
 from rewardspec.dsl.yamlpos import PList, PMap, load_yaml
 from rewardspec.spec import (
@@ -63,13 +65,15 @@ REPLACED_WHOLE = ("base_quat",)  # mappings a child replaces instead of merging 
 def load(path) -> Spec:
     """Load, resolve ``extends`` and check the spec at ``path``; raises :class:`SpecError` (one line) if bad."""
     path = os.fspath(path)
-    tree = _load_tree(path, ())
-    return build_spec(tree, path)
+    errs = Collector()
+    tree = _load_tree(path, (), errs=errs)
+    return build_spec(tree, path, errs)
 
 
 def load_text(text: str, path: str = "<string>") -> Spec:
     """Like :func:`load` for YAML text (``extends`` is resolved relative to ``path``'s folder)."""
-    return build_spec(_tree_from_text(text, path, ()), path)
+    errs = Collector()
+    return build_spec(_tree_from_text(text, path, (), errs), path, errs)
 
 
 def _read(path: str, where: str, context: str) -> str:
@@ -110,16 +114,25 @@ def _read(path: str, where: str, context: str) -> str:
         raise SpecError(where, context, f"{path} is not UTF-8 text (byte {exc.start})") from None
 
 
-def _load_tree(path: str, chain: tuple[str, ...], where: str = "", context: str = "spec") -> PMap:
-    return _tree_from_text(_read(path, where or path, context), path, chain)
+def _load_tree(path: str, chain: tuple[str, ...], where: str = "", context: str = "spec",
+               errs: Collector | None = None) -> PMap:
+    return _tree_from_text(_read(path, where or path, context), path, chain, errs)
 
 
-def _tree_from_text(text: str, path: str, chain: tuple[str, ...]) -> PMap:
+def _tree_from_text(text: str, path: str, chain: tuple[str, ...], errs: Collector | None = None) -> PMap:
+    """The merged tree of ``text`` and its parents; unknown top-level keys are recorded in ``errs`` and dropped
+    (so that the rest is still checked), or raised when ``errs`` is None."""
     tree = load_yaml(text, path)
     if tree is None:
         raise SpecError(f"{path}:1:1", "spec", "the file is empty")
     tree = expect_map(tree, f"{path}:1:1", "spec")
-    check_keys(tree, SECTIONS, "spec")
+    if errs is None:
+        check_keys(tree, SECTIONS, "spec")
+    else:
+        for err in unknown_keys(tree, SECTIONS, "spec"):
+            errs.add(err)
+        for key in [k for k in tree if k not in SECTIONS]:
+            del tree[key]
     if "extends" not in tree:
         return tree
     parent_rel = tree["extends"]
@@ -135,7 +148,7 @@ def _tree_from_text(text: str, path: str, chain: tuple[str, ...]) -> PMap:
         raise SpecError(tree.at("extends"), "extends", f"circular extends: {' -> '.join(loop)}")
     if len(chain) >= MAX_EXTENDS_DEPTH:
         raise SpecError(tree.at("extends"), "extends", f"more than {MAX_EXTENDS_DEPTH} levels of extends")
-    base = _load_tree(parent, (*chain, os.path.abspath(path)), tree.at("extends"), "extends")
+    base = _load_tree(parent, (*chain, os.path.abspath(path)), tree.at("extends"), "extends", errs)
     base.pop("name", None)  # a child never inherits its parent's name
     return _merge(base, tree)
 
@@ -174,14 +187,19 @@ def _section(tree: PMap, key: str) -> PMap:
     return expect_map(value, tree.at(key), key)
 
 
-def build_spec(tree: PMap, path: str) -> Spec:
+def build_spec(tree: PMap, path: str, errs: Collector | None = None) -> Spec:
     """Check a positioned YAML tree (``extends`` already merged) and build the :class:`Spec`.
 
-    Every independent part (section, command, param, term, observation,
-    metric) is checked even after another failed; all errors are raised
-    together as one :class:`SpecError` whose ``errors`` lists them.
+    Every part (top-level key, section key, command, param, term,
+    observation, metric) is checked even after another failed; all errors
+    (with those already in ``errs``, e.g. unknown top-level keys) are raised
+    together as one :class:`SpecError` whose ``errors`` lists them.  An
+    expression that reads a param, command, termination or ``dt`` whose own
+    definition failed is not reported again (see :class:`FollowsError`).
     """
-    errs, notes = Collector(), []
+    errs, notes = errs or Collector(), []
+    for err in unknown_keys(tree, SECTIONS, "spec"):  # (load() has reported and dropped those of the files)
+        errs.add(err)
     name = errs.attempt(lambda: _spec_name(tree, path), "spec")
     if "description" in tree and not isinstance(tree["description"], str):
         errs.attempt(lambda: _fail(tree.at("description"), "description", "expected text"))
@@ -189,35 +207,36 @@ def build_spec(tree: PMap, path: str) -> Spec:
     if robot not in ROBOTS:
         errs.attempt(lambda: _fail(tree.at("robot"), "robot",
                                    f"unknown robot {_quoted(robot)}; supported: {', '.join(ROBOTS)}"))
-    scope_errors = len(errs.found)
-    control = errs.attempt(lambda: build_control(_section(tree, "control")), Control()) if "control" in tree \
-        else Control()
-    commands = errs.attempt(lambda: build_commands(_section(tree, "commands")), {})
-    params = errs.attempt(lambda: _params(_section(tree, "params"), "params"), {})
-    scope_ok = len(errs.found) == scope_errors  # terms are only checked against a sound scope
+    before = len(errs.found)
+    control = errs.attempt(lambda: build_control(_section(tree, "control"), errs), Control())
+    command_tree = _section_or_empty(tree, "commands", errs)
+    commands = build_commands(command_tree, errs)
+    params, broken = _params(_section_or_empty(tree, "params", errs), "params", errs)
     init = None
     if "init" not in tree:
         errs.attempt(lambda: _fail(tree.where, "spec", "missing 'init' (the initial pose: base_quat, joints)"))
     else:
         init = errs.attempt(lambda: build_init(expect_map(tree["init"], tree.at("init"), "init"), notes))
-    terrain = errs.attempt(lambda: build_terrain(_section(tree, "terrain")), Terrain()) if "terrain" in tree \
-        else Terrain()
-    rand = errs.attempt(lambda: build_randomization(_section(tree, "randomization")), Randomization()) \
-        if "randomization" in tree else Randomization()
-    for path, message in limits.problems(control, terrain, rand):  # the one rule set (backends check it too)
-        errs.attempt(lambda p=path, msg=message: _fail(_where(tree, p), p, msg))
+    terrain = errs.attempt(lambda: build_terrain(_section(tree, "terrain"), errs), Terrain())
+    rand = errs.attempt(lambda: build_randomization(_section(tree, "randomization"), errs), Randomization())
+    control_bad = any(e.context.startswith("control") for e in errs.found[before:])
+    for where_path, message in limits.problems(control, terrain, rand):  # the one rule set (backends check it too)
+        errs.attempt(lambda p=where_path, msg=message: _fail(_where(tree, p), p, msg))
+        control_bad = control_bad or where_path.startswith("control.")
     episode_s = errs.attempt(lambda: number(tree, "episode_s", "spec", positive=True), 20.0) \
         if "episode_s" in tree else 20.0
     clip = None
     if tree.get("reward_clip_min") is not None:
         clip = errs.attempt(lambda: number(tree, "reward_clip_min", "spec"))
-    if not scope_ok:
-        errs.raise_any()
-    base = Scope(params=params, commands=tuple(commands), dt=control.dt)
-    terms, term_ir = _terms(_section(tree, "terminations"), "terminations", base, None, errs)
+    broken |= {"dt"} if control_bad else set()  # dt = sim_dt * decimation: unknown while control is broken
+    broken |= {f"commands.{n}" for n in command_tree if n not in commands}
+    base = Scope(params=params, commands=tuple(commands), dt=control.dt, broken=frozenset(broken))
+    term_tree = _section_or_empty(tree, "terminations", errs)
+    terms, term_ir = _terms(term_tree, "terminations", base, None, errs, notes)
+    base = replace(base, broken=base.broken | {f"terminations.{n}" for n in term_tree if n not in terms})
     before = len(errs.found)
-    reward_tree = _section(tree, "rewards")
-    rewards, _ = _terms(reward_tree, "rewards", base, term_ir, errs)
+    reward_tree = _section_or_empty(tree, "rewards", errs)
+    rewards, _ = _terms(reward_tree, "rewards", base, term_ir, errs, notes)
     for tname in terms:
         if tname in reward_tree:
             errs.attempt(lambda t=tname: _fail(reward_tree.key_where[t], t, f"'{t}' names both a reward and a "
@@ -226,13 +245,25 @@ def build_spec(tree: PMap, path: str) -> Spec:
         errs.attempt(lambda: _fail(tree.at("rewards") if "rewards" in tree else tree.where, "rewards",
                                    "a spec needs at least one reward term"))
     outer = replace(base, terminations=term_ir)
-    observations = errs.attempt(lambda: _observations(tree, outer, errs), ())
-    metrics = errs.attempt(lambda: _metrics(tree, outer, errs), {})
+    observations = errs.attempt(lambda: _observations(tree, outer, errs, notes), ())
+    metrics = errs.attempt(lambda: _metrics(tree, outer, errs, notes), {})
     errs.raise_any()
     return Spec(name=name, robot=robot, control=control, init=init, commands=commands, rewards=rewards,
                 terminations=terms, terrain=terrain, randomization=rand, params=params, source=path,
                 episode_s=episode_s, reward_clip_min=clip, notes=tuple(notes), observations=observations,
                 metrics=metrics)
+
+
+def _section_or_empty(tree: PMap, key: str, errs: Collector | None = None) -> PMap:
+    """``tree[key]`` as a mapping; a value that is not one is an error (recorded in ``errs``) and reads as empty."""
+    try:
+        return _section(tree, key)
+    except SpecError as exc:
+        if errs is not None:
+            errs.add(exc)
+        empty = PMap()
+        empty.where = tree.at(key)
+        return empty
 
 
 def _where(tree: PMap, path: str) -> str:
@@ -259,13 +290,18 @@ def _spec_name(tree: PMap, path: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.+-]", "_", stem)[:64].lstrip("_.+-") or "spec"
 
 
-def _params(m: PMap, context: str) -> dict[str, Param]:
-    """``params:``: each a number, a list of 3/4/12 numbers, or a map of all joint or all leg names to numbers."""
-    out, errs = {}, Collector()
+def _params(m: PMap, context: str, errs: Collector) -> tuple[dict[str, Param], set[str]]:
+    """``params:``: each a number, a list of 3/4/12 numbers, or a map of all joint or all leg names to numbers.
+
+    Returns the params that passed and the names of those that did not (their errors go to ``errs``)."""
+    out, broken = {}, set()
     for name in m:
-        out[name] = errs.attempt(lambda n=name: _param(m, n, context))
-    errs.raise_any()
-    return out
+        value = errs.attempt(lambda n=name: _param(m, n, context))
+        if value is None:
+            broken.add(name)
+        else:
+            out[name] = value
+    return out, broken
 
 
 def _param(m: PMap, name: str, context: str) -> Param:
@@ -302,17 +338,18 @@ def _named_vector(m: PMap, ctx: str) -> tuple[float, ...]:
     return tuple(number(m, n, ctx) for n in names)
 
 
-def _terms(m: PMap, section: str, base: Scope, terminations, errs: Collector):
+def _terms(m: PMap, section: str, base: Scope, terminations, errs: Collector, notes: list[str]):
     """Check every term of ``section``; returns ({name: Term}, {name: typed IR}) of those that passed."""
     out, ir = {}, {}
     for name in m:
-        result = errs.attempt(lambda n=name: _term(m, n, section, base, terminations))
+        result = errs.attempt(lambda n=name: _term(m, n, section, base, terminations, notes))
         if result is not None:
             out[name], ir[name] = result
     return out, ir
 
 
-def _term(m: PMap, name: str, section: str, base: Scope, terminations):
+def _term(m: PMap, name: str, section: str, base: Scope, terminations, notes: list[str]):
+    """One term: its keys, scale, params and expression are each checked; all their errors raised together."""
     boolean = section == "terminations"
     check_name(name, m.key_where[name], f"{section}.{name}")
     body = m[name]
@@ -323,38 +360,50 @@ def _term(m: PMap, name: str, section: str, base: Scope, terminations):
         if name in m.val_chars:
             body.val_chars["expr"] = m.val_chars[name]
     body = expect_map(body, m.at(name), name)
+    errs = Collector()
     allowed = ("expr", "params", "doc") if boolean else ("expr", "scale", "params", "doc")
     if boolean and "scale" in body:
-        raise SpecError(body.key_where["scale"], name, "terminations have no scale (they end the episode)")
-    check_keys(body, allowed, name)
+        errs.attempt(lambda: _fail(body.key_where["scale"], name, "terminations have no scale (they end the episode)"))
+    for err in unknown_keys(body, (*allowed, "scale") if boolean else allowed, name):
+        errs.add(err)
     if "expr" not in body:
-        raise SpecError(m.key_where[name], name, "missing 'expr'")
-    scale = 1.0 if boolean or "scale" not in body else number(body, "scale", name)
-    term_params = _params(_section(body, "params"), f"{name}.params") if "params" in body else {}
-    scope = replace(base, params={**base.params, **term_params}, terminations=terminations)
-    node, expr, where = _expr(body, name, scope)
-    _check_result(node, "termination" if boolean else "reward", where, name)
+        errs.attempt(lambda: _fail(m.key_where[name], name, "missing 'expr'"))
+    scale = 1.0 if boolean or "scale" not in body else errs.attempt(lambda: number(body, "scale", name), 1.0)
+    term_params, broken = _params(_section_or_empty(body, "params", errs), f"{name}.params", errs) \
+        if "params" in body else ({}, set())
+    scope = replace(base, params={**base.params, **term_params}, terminations=terminations,
+                    broken=base.broken | broken)
+    if "expr" not in body or any(split_expression(body, k) for k in body if k not in allowed):
+        errs.raise_any()  # a split expression is reported once, as the unknown key that the comma made
+    checked = errs.attempt(lambda: _expr(body, name, scope, notes))
+    if checked is None:  # the expression's error, with the others of the term
+        errs.raise_any()
+        raise FollowsError(body.at("expr"), name, "the expression reads a broken definition")
+    node, expr, where = checked
+    errs.attempt(lambda: _check_result(node, "termination" if boolean else "reward", where, name))
     used = {n.name for n in _walk_params(node)}
     for p in term_params:
         if p not in used:
-            raise SpecError(body["params"].key_where[p], name,
-                            f"param '{p}' is not used by the expression{did_you_mean(p, _names(node))}")
+            errs.attempt(lambda p=p: _fail(body["params"].key_where[p], name, f"param '{p}' is not used by the "
+                                           f"expression{did_you_mean(p, _names(node))}"))
+    errs.raise_any()
     return Term(name=name, expr=expr, scale=scale, params=term_params, where=where), node
 
 
-def _expr(body: PMap, name: str, scope: Scope):
-    """Parse ``body["expr"]``: (typed IR, text, position)."""
+def _expr(body: PMap, name: str, scope: Scope, notes: list[str] | None = None):
+    """Parse ``body["expr"]``: (typed IR, text, position); located notes of the checker go to ``notes``."""
     expr = body["expr"]
     if isinstance(expr, bool) or isinstance(expr, (int, float)):
         expr = str(expr)
     if not isinstance(expr, str):
         raise SpecError(body.at("expr"), name, "expr must be an expression written as text")
     where = body.at("expr")
-    node = parse(expr, scope, where, name, exact=body.val_exact.get("expr", False), chars=body.val_chars.get("expr"))
+    node = parse(expr, scope, where, name, exact=body.val_exact.get("expr", False), chars=body.val_chars.get("expr"),
+                 notes=notes)
     return node, expr, where
 
 
-def _observations(tree: PMap, scope: Scope, errs: Collector) -> tuple[Observation, ...]:
+def _observations(tree: PMap, scope: Scope, errs: Collector, notes: list[str]) -> tuple[Observation, ...]:
     """``observations: policy: [{name, expr, scale, noise}, ...]``, or legged_gym's default layout."""
     if "observations" not in tree:
         return default_observations(scope.commands)
@@ -368,13 +417,13 @@ def _observations(tree: PMap, scope: Scope, errs: Collector) -> tuple[Observatio
                         "expected a list of entries {name, expr, scale, noise}, at least one")
     out, seen = [], {}
     for i, entry in enumerate(entries):
-        obs = errs.attempt(lambda e=entry, i=i: _observation(e, entries.at(i), scope, seen))
+        obs = errs.attempt(lambda e=entry, i=i: _observation(e, entries.at(i), scope, seen, notes))
         if obs is not None:
             out.append(obs)
     return tuple(out)
 
 
-def _observation(entry, where: str, scope: Scope, seen: dict) -> Observation:
+def _observation(entry, where: str, scope: Scope, seen: dict, notes: list[str]) -> Observation:
     body = expect_map(entry, where, "observations.policy")
     check_keys(body, ("name", "expr", "scale", "noise", "doc"), "observations.policy")
     for key in ("name", "expr"):
@@ -390,11 +439,11 @@ def _observation(entry, where: str, scope: Scope, seen: dict) -> Observation:
     ctx = f"observations.{name}"
     scale = number(body, "scale", ctx) if "scale" in body else 1.0
     noise = number(body, "noise", ctx, nonneg=True) if "noise" in body else 0.0
-    node, expr, where = _expr(body, name, scope)
+    node, expr, where = _expr(body, name, scope, notes)
     return Observation(name=name, expr=expr, scale=scale, noise=noise, where=where)
 
 
-def _metrics(tree: PMap, scope: Scope, errs: Collector) -> dict[str, Term]:
+def _metrics(tree: PMap, scope: Scope, errs: Collector, notes: list[str]) -> dict[str, Term]:
     """``metrics: {forward_speed, tracking}``: per-env float scalars; defaults from :func:`default_metrics`."""
     section = _section(tree, "metrics")
     check_keys(section, METRICS, "metrics")
@@ -413,7 +462,7 @@ def _metrics(tree: PMap, scope: Scope, errs: Collector) -> dict[str, Term]:
             continue
 
         def one(name=name, body=body):
-            node, expr, where = _expr(body, f"metrics.{name}", scope)
+            node, expr, where = _expr(body, f"metrics.{name}", scope, notes)
             _check_result(node, "metric", where, f"metrics.{name}")
             return Term(name=name, expr=expr, where=where)
 

@@ -15,6 +15,7 @@ YAML twin give equal Specs and identical generated functions.
 
 from __future__ import annotations
 
+import builtins
 import inspect
 import math
 
@@ -63,10 +64,12 @@ class Expr:
             raise AttributeError(f"expressions only have swizzles (.x, .yz, ...), not .{name}")
         return Expr(Swizzle(self.node, name))
 
-    def __getitem__(self, selector: str) -> Expr:
-        if not isinstance(selector, str):
-            raise TypeError(f"index by a joint, leg or group name (e.g. 'hind'), not {selector!r}")
-        return Expr(_Index(self.node, selector))
+    def __getitem__(self, selector: str | tuple[str, ...]) -> Expr:
+        """``e["hind"]``, or a subset ``e["FL", "RR", "RL"]`` (as ``foot_contact[FL, RR, RL]`` in YAML)."""
+        names = selector if isinstance(selector, tuple) and selector else (selector,)
+        if not builtins.all(isinstance(s, str) for s in names):
+            raise TypeError(f"index by joint, leg or group names (e.g. 'hind'), not {selector!r}")
+        return Expr(_Index(self.node, ", ".join(names)))
 
     def __neg__(self):
         return Expr(Const(-self.node.value) if isinstance(self.node, Const) else Unary("-", self.node))

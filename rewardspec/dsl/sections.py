@@ -14,7 +14,7 @@ import math
 
 from rewardspec import state as schema
 from rewardspec.dsl.errors import Collector, SpecError, did_you_mean, excerpt
-from rewardspec.dsl.yamlpos import PList, PMap
+from rewardspec.dsl.yamlpos import FLOW_HINT, PList, PMap
 from rewardspec.spec import Command, Control, Init, Randomization, Terrain
 
 # A1 joint ranges (rad) of pybullet_data/a1/a1.urdf; init poses outside them only earn a note.
@@ -31,11 +31,30 @@ def expect_map(value, where: str, context: str) -> PMap:
 
 
 def check_keys(m: PMap, allowed, context: str):
-    """Reject keys of ``m`` not in ``allowed`` (with a did-you-mean)."""
+    """Reject keys of ``m`` not in ``allowed`` (with a did-you-mean), all of them in one error."""
+    errs = unknown_keys(m, allowed, context)
+    if errs:
+        raise SpecError.collect(errs)
+
+
+def unknown_keys(m: PMap, allowed, context: str) -> list[SpecError]:
+    """One located error per key of ``m`` not in ``allowed``; in a ``{...}`` mapping a key without a value
+    (the tail of an expression that a comma split) also gets a hint to quote the expression."""
+    out, split = [], False
     for key in m:
         if key not in allowed:
             hint = did_you_mean(key, allowed) or f" (allowed: {', '.join(allowed)})"
-            raise SpecError(m.key_where[key], context, f"unknown key '{excerpt(key)}'{hint}")
+            if split_expression(m, key):
+                if split:  # the rest of the same split expression: one mistake, one line
+                    continue
+                hint, split = f" ({FLOW_HINT[2:]})", True
+            out.append(SpecError(m.key_where[key], context, f"unknown key '{excerpt(key)}'{hint}"))
+    return out
+
+
+def split_expression(m: PMap, key: str) -> bool:
+    """Whether ``key`` looks like the tail of an unquoted expression that a comma split inside ``{...}``."""
+    return m.flow and m[key] is None
 
 
 def number(m: PMap, key: str, context: str, *, positive=False, nonneg=False, integer=False) -> float:
@@ -89,54 +108,80 @@ def _kind(v) -> str:
     return type(v).__name__
 
 
-def _simple_dataclass(cls, m: PMap, context: str, rules: dict[str, dict]):
-    """Fill dataclass ``cls`` from ``m``: every key must be a field; ``rules[key]`` are number() options."""
+def _simple_dataclass(cls, m: PMap, context: str, errs: Collector | None = None):
+    """Fill dataclass ``cls`` from ``m``: every key must be a field (numbers, ``[lo, hi]`` ranges, booleans).
+
+    Every key is checked; with ``errs`` the problems are recorded there and the
+    dataclass is built from the keys that passed (so later checks can go on),
+    without it they are raised together.
+    """
+    own = errs is None
+    errs = Collector() if own else errs
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    check_keys(m, tuple(fields), context)
+    for err in unknown_keys(m, tuple(fields), context):
+        errs.add(err)
     values = {}
     for key in m:
-        default = fields[key].default
-        rule = rules.get(key, {})
-        if isinstance(default, tuple):
-            values[key] = num_range(m, key, context, **rule)
-        elif isinstance(default, bool):
-            if not isinstance(m[key], bool):
-                raise SpecError(m.at(key), f"{context}.{key}", f"expected true or false, got {_kind(m[key])}")
-            values[key] = m[key]
-        else:
-            values[key] = number(m, key, context, integer=isinstance(default, int), **rule)
+        if key in fields:
+            value = errs.attempt(lambda k=key: _field_value(m, k, fields[k].default, context))
+            if value is not None:
+                values[key] = value
+    if own:
+        errs.raise_any()
     return cls(**values)
 
 
-def build_control(m: PMap) -> Control:
-    """``control:`` → :class:`Control` (numbers; their limits are :mod:`rewardspec.limits`')."""
-    return _simple_dataclass(Control, m, "control", {})
+def _field_value(m: PMap, key: str, default, context: str):
+    if isinstance(default, tuple):
+        return num_range(m, key, context)
+    if isinstance(default, bool):
+        if not isinstance(m[key], bool):
+            raise SpecError(m.at(key), f"{context}.{key}", f"expected true or false, got {_kind(m[key])}")
+        return m[key]
+    return number(m, key, context, integer=isinstance(default, int))
 
 
-def build_terrain(m: PMap) -> Terrain:
-    """``terrain:`` → :class:`Terrain` (``type`` is plane or pit_stairs)."""
+def build_control(m: PMap, errs: Collector | None = None) -> Control:
+    """``control:`` → :class:`Control` (numbers; their limits are :mod:`rewardspec.limits`').
+
+    With ``errs``, problems are recorded there and the keys that passed are kept (see _simple_dataclass)."""
+    return _simple_dataclass(Control, m, "control", errs)
+
+
+def build_terrain(m: PMap, errs: Collector | None = None) -> Terrain:
+    """``terrain:`` → :class:`Terrain` (``type`` is plane or pit_stairs; ``errs`` as for build_control)."""
+    own = errs is None
+    errs = Collector() if own else errs
     kind = m.get("type", "plane")
     if kind not in TERRAIN_TYPES:
-        raise SpecError(m.at("type"), "terrain.type",
-                        f"unknown terrain '{excerpt(kind)}'{did_you_mean(str(kind), TERRAIN_TYPES)} "
-                        f"(choose {', '.join(TERRAIN_TYPES)})")
+        errs.add(SpecError(m.at("type"), "terrain.type", f"unknown terrain '{excerpt(kind)}'"
+                           f"{did_you_mean(str(kind), TERRAIN_TYPES)} (choose {', '.join(TERRAIN_TYPES)})"))
+        kind = "plane"
     rest = PMap({k: v for k, v in m.items() if k != "type"})
-    rest.key_where, rest.val_where = m.key_where, m.val_where  # positions of the remaining keys
-    t = _simple_dataclass(Terrain, rest, "terrain", {})  # limits: rewardspec.limits
+    rest.key_where, rest.val_where, rest.flow = m.key_where, m.val_where, m.flow  # positions of the other keys
+    t = _simple_dataclass(Terrain, rest, "terrain", errs)  # limits: rewardspec.limits
+    if own:
+        errs.raise_any()
     return dataclasses.replace(t, type=kind)
 
 
-def build_randomization(m: PMap) -> Randomization:
+def build_randomization(m: PMap, errs: Collector | None = None) -> Randomization:
     """``randomization:`` → :class:`Randomization` (numbers and ranges; limits: :mod:`rewardspec.limits`)."""
-    return _simple_dataclass(Randomization, m, "randomization", {})
+    return _simple_dataclass(Randomization, m, "randomization", errs)
 
 
-def build_commands(m: PMap) -> dict[str, Command]:
-    """``commands: NAME: {range: [lo, hi], resample_s: S}`` → ``{name: Command}``."""
-    out, errs = {}, Collector()
+def build_commands(m: PMap, errs: Collector | None = None) -> dict[str, Command]:
+    """``commands: NAME: {range: [lo, hi], resample_s: S}`` → ``{name: Command}``.
+
+    With ``errs``, problems are recorded there and the commands that passed are returned."""
+    own = errs is None
+    out, errs = {}, Collector() if own else errs
     for name in m:
-        out[name] = errs.attempt(lambda n=name: _command(m, n))
-    errs.raise_any()
+        command = errs.attempt(lambda n=name: _command(m, n))
+        if command is not None:
+            out[name] = command
+    if own:
+        errs.raise_any()
     return out
 
 
@@ -144,11 +189,15 @@ def _command(m: PMap, name: str) -> Command:
     ctx = f"commands.{name}"
     check_name(name, m.key_where[name], ctx)
     body = expect_map(m[name], m.at(name), ctx)
-    check_keys(body, ("range", "resample_s", "doc"), ctx)
+    errs = Collector()
+    for err in unknown_keys(body, ("range", "resample_s", "doc"), ctx):
+        errs.add(err)
     if "range" not in body:
-        raise SpecError(m.key_where[name], ctx, "missing 'range: [lo, hi]'")
-    lo_hi = num_range(body, "range", ctx)
-    resample = number(body, "resample_s", ctx, positive=True) if "resample_s" in body else 10.0
+        errs.add(SpecError(m.key_where[name], ctx, "missing 'range: [lo, hi]'"))
+    lo_hi = errs.attempt(lambda: num_range(body, "range", ctx)) if "range" in body else None
+    resample = errs.attempt(lambda: number(body, "resample_s", ctx, positive=True), 10.0) if "resample_s" in body \
+        else 10.0
+    errs.raise_any()
     return Command(name=name, range=lo_hi, resample_s=resample)
 
 
@@ -170,18 +219,24 @@ def check_name(name: str, where: str, context: str):
 
 
 def build_init(m: PMap, notes: list[str]) -> Init:
-    """``init:`` → :class:`Init`: quat with its convention, complete joint table, optional base_pos, noise."""
+    """``init:`` → :class:`Init`: quat with its convention, complete joint table, optional base_pos, noise.
+
+    Every key is checked; all problems are raised together."""
     allowed = ("base_quat", "base_pos", "joints", "dof_pos_noise", "base_pos_noise", "base_yaw_noise",
                "base_vel_noise")
-    check_keys(m, allowed, "init")
+    errs = Collector()
+    for err in unknown_keys(m, allowed, "init"):
+        errs.add(err)
     if "joints" not in m:
-        raise SpecError(m.where, "init", "missing 'joints' (a table of all 12 A1 joint angles in rad)")
-    kw = {k: number(m, k, "init", nonneg=True) for k in allowed[3:] if k in m}
+        errs.add(SpecError(m.where, "init", "missing 'joints' (a table of all 12 A1 joint angles in rad)"))
+    kw = {k: errs.attempt(lambda k=k: number(m, k, "init", nonneg=True)) for k in allowed[3:] if k in m}
     if "base_quat" in m:
-        kw["base_quat_wxyz"] = _quat(m, notes)
+        kw["base_quat_wxyz"] = errs.attempt(lambda: _quat(m, notes))
     if "base_pos" in m:
-        kw["base_pos"] = _base_pos(m)
-    kw["joints"] = _joints(expect_map(m["joints"], m.at("joints"), "init.joints"), notes)
+        kw["base_pos"] = errs.attempt(lambda: _base_pos(m))
+    if "joints" in m:
+        kw["joints"] = errs.attempt(lambda: _joints(expect_map(m["joints"], m.at("joints"), "init.joints"), notes))
+    errs.raise_any()
     return Init(**kw)
 
 
@@ -219,17 +274,24 @@ def _base_pos(m: PMap) -> tuple[float, float, float | None]:
 
 
 def _joints(j: PMap, notes: list[str]) -> dict[str, float]:
-    out = {}
+    out, errs = {}, Collector()
     for name in j:
         if name not in schema.JOINT_NAMES:
-            raise SpecError(j.key_where[name], "init.joints",
-                            f"unknown joint '{excerpt(name)}'{did_you_mean(name, schema.JOINT_NAMES)}")
-        out[name] = number(j, name, "init.joints")
+            errs.add(SpecError(j.key_where[name], "init.joints",
+                               f"unknown joint '{excerpt(name)}'{did_you_mean(name, schema.JOINT_NAMES)}"))
+            continue
+        value = errs.attempt(lambda n=name: number(j, n, "init.joints"))
+        if value is None:
+            continue
+        out[name] = value
         lo, hi = A1_JOINT_LIMITS[name.split("_")[1]]
         if not lo <= out[name] <= hi:
             notes.append(f"{j.at(name)}: init.joints.{name}: {out[name]} rad is outside the A1 URDF range "
                          f"[{lo}, {hi}]; the simulator's joint limit will push it back")
-    missing = [n for n in schema.JOINT_NAMES if n not in out]
+    guessed = {did_you_mean(k, schema.JOINT_NAMES)[16:-3] for k in j if k not in schema.JOINT_NAMES}
+    missing = [n for n in schema.JOINT_NAMES if n not in j and n not in guessed]  # a typo is one mistake
     if missing:
-        raise SpecError(j.where, "init.joints", f"missing joint{'s' if len(missing) > 1 else ''}: {', '.join(missing)}")
+        errs.add(SpecError(j.where, "init.joints", f"missing joint{'s' if len(missing) > 1 else ''}: "
+                           f"{', '.join(missing)}"))
+    errs.raise_any()
     return {n: out[n] for n in schema.JOINT_NAMES}

@@ -28,6 +28,8 @@ FLOAT_RE = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*\.[0-9_]*|\.[0-9][0-9_]*)(?:[e
     |\.(?:nan|NaN|NAN))$""", re.X)
 MAX_INT_DIGITS = 40
 MAX_POSITIONED_CHARS = 10_000  # multi-line strings longer than this are located at their start only
+FLOW_HINT = ('; inside {...} a comma or bracket ends the value: quote the expression, e.g. '
+             '{expr: "clip(x, 0.0, 1.0)"}')
 
 
 class PMap(dict):
@@ -40,6 +42,7 @@ class PMap(dict):
     """
 
     where: str = ""
+    flow: bool = False  # written inline as {...}: unknown keys there are often a split expression
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
@@ -109,9 +112,12 @@ def _make_loader(path: str):
         loader.flatten_mapping(node)
         out = PMap()
         out.where = _pos(path, node.start_mark)
+        out.flow = bool(node.flow_style)
         for key_node, value_node in node.value:
             key = loader.construct_object(key_node, deep=True)
             kw = _pos(path, key_node.start_mark)
+            if not isinstance(key, str) and out.flow and isinstance(key_node, yaml.ScalarNode):
+                key = str(key_node.value)  # {expr: clip(x, 0.0, 1.0)}: a split expression, an unknown key '0.0'
             if not isinstance(key, str):
                 raise SpecError(kw, "yaml", f"mapping keys must be names, got {excerpt(repr(key))}")
             if key in out:
@@ -157,6 +163,9 @@ def load_yaml(text: str, path: str):
         mark = exc.problem_mark or exc.context_mark
         where = _pos(path, mark) if mark is not None else path
         problem = " ".join(str(exc.problem or exc.context or "invalid YAML").split())
+        inline = exc.context_mark is not None and mark is not None and exc.context_mark.line == mark.line
+        if "flow" in str(exc.context or "") and inline:  # e.g. an unquoted foot_contact[FL,RR] inside {...}
+            problem += FLOW_HINT
         raise SpecError(where, "yaml", problem) from None
     except yaml.YAMLError as exc:
         raise SpecError(path, "yaml", " ".join(str(exc).split())) from None
