@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Pack a commit's code (default HEAD) into .gpu/tree.tar, so a device call runs exactly that commit even while the
 # work tree has uncommitted edits.  Run dirs or resume tarballs named on the command line travel inside it (a run
-# dir without its numbered checkpoints).
+# dir without its numbered checkpoints); committed run dirs come from the work tree, so need not be named.
 #   bash scripts/gpu_snapshot.sh [COMMIT] [runs/x-teacher.tgz | runs/DIR ...]
 #   run(carry=[".whl", ".whl_src", ".gpu"], command="bash .gpu/run.sh STEPS='...' EXTRA='...'")
 set -euo pipefail
@@ -19,6 +19,7 @@ cat >.gpu/run.sh <<RUN
 set -euo pipefail
 rm -rf /tmp/tree && mkdir -p /tmp/tree && tar xf .gpu/tree.tar -C /tmp/tree
 cp -r .whl .whl_src /tmp/tree/
+if [ -d runs ]; then cp -rn runs /tmp/tree/; fi  # committed run dirs travel in the work tree (the snapshot's win)
 cd /tmp/tree && env COMMIT=$short OUT="\$OUT" "\$@" bash scripts/gpu_session.sh
 RUN
 du -sh .gpu/tree.tar; echo "snapshot of $short in .gpu/"
