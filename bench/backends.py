@@ -33,6 +33,8 @@ import time
 
 import numpy as np
 
+from rewardspec.task.gait import with_fresh_gait
+
 DEFAULT_BATCH = {"pybullet": (1, 16, 64), "torch_mujoco": (1, 16, 64, 256), "mjx": (16, 64)}
 QUICK_BATCH = {"pybullet": (1, 16, 64), "torch_mujoco": (1, 16, 64), "mjx": (16,)}
 
@@ -189,7 +191,7 @@ def env_loop(backend, compiled, name: str):
 
         def step():
             backend.step(actions)
-            holder["r"] = reward(backend.state(), cmd)
+            holder["r"] = reward(with_fresh_gait(jnp, backend.state()), cmd)
 
         return step, lambda: jax.block_until_ready(holder["r"])
     import torch
@@ -199,7 +201,7 @@ def env_loop(backend, compiled, name: str):
 
     def step():
         backend.step(actions)
-        compiled.reward(backend.state(), cmd)
+        compiled.reward(with_fresh_gait(torch, backend.state()), cmd)
 
     return step, lambda: None
 
@@ -251,7 +253,6 @@ def measure(name: str, spec, batch: int, steps: int, repeats: int, device=None) 
         best["raw"] = min(best["raw"], timed(raw_step, raw_sync, steps))
         restore(backend, snap)
         best["env"] = min(best["env"], timed(env_step, env_sync, steps))
-    resets = int(backend.num_nonfinite_resets)
     device = device_name(backend)
     if hasattr(backend, "close"):
         backend.close()
@@ -265,7 +266,6 @@ def measure(name: str, spec, batch: int, steps: int, repeats: int, device=None) 
         "raw_steps_per_s": round(raw_sps, 1),
         "ratio": round(env_sps / raw_sps, 3),
         "physics_steps_per_policy_step": int(spec.control.decimation),
-        "nonfinite_resets": resets,
         "setup_s": round(setup_s, 1),
         "device": device,
     }

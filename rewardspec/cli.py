@@ -69,6 +69,7 @@ def _guard(fn) -> int:
 
 def _check(paths) -> int:
     from rewardspec.dsl import SpecError, load
+    from rewardspec.dsl.errors import excerpt  # a file name's control and bidi characters are shown escaped
 
     bad = 0
     for path in paths:
@@ -79,7 +80,7 @@ def _check(paths) -> int:
                 print(f"error: {line}", file=sys.stderr)
             bad += 1
             continue
-        print(f"ok  {path}: {len(spec.rewards)} rewards, {len(spec.terminations)} terminations, "
+        print(f"ok  {excerpt(path, 1000)}: {len(spec.rewards)} rewards, {len(spec.terminations)} terminations, "
               f"{len(spec.commands)} commands, terrain {spec.terrain.type}")
     return 1 if bad else 0
 
@@ -89,18 +90,35 @@ def _compile(path: str, target: str, emit: str | None) -> int:
     from rewardspec.dsl import load
     from rewardspec.dsl.report import summary
 
+    if emit and (not emit.endswith(".py") or os.path.islink(emit) or os.path.isdir(emit)):
+        print(f"error: --emit {emit}: must name a .py file (not a spec, a directory or a symlink)", file=sys.stderr)
+        return 1
     spec = load(path)
     compiled = compile_spec(spec, target)
     print(summary(spec, compiled))
     if emit:
         try:
-            with open(emit, "w", encoding="utf-8") as fh:
-                fh.write(compiled.source)
+            _write_atomically(emit, compiled.source)
         except OSError as exc:
             print(f"error: {emit}: cannot write: {exc.strerror}", file=sys.stderr)
             return 1
         print(f"wrote {emit} ({len(compiled.source.splitlines())} lines of {target} source)")
     return 0
+
+
+def _write_atomically(path: str, text: str) -> None:
+    """``text`` to ``path`` through a temporary file and ``os.replace``: all or nothing, never through a link."""
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), prefix=f".{os.path.basename(path)}.")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -34,9 +34,11 @@ import time
 import numpy as np
 
 from rewardspec import state as schema
+from rewardspec.backends import BACKENDS
 from rewardspec.progress import Bar
+from rewardspec.task.gait import advance_gait, gait_fields, gait_reset
 
-DEFAULT_BACKENDS = ("mjx", "torch_mujoco", "pybullet")
+DEFAULT_BACKENDS = tuple(BACKENDS)
 REFERENCE_ORDER = ("torch_mujoco", "mjx", "pybullet")
 HISTORY = ("torques", "actions", "last_actions", *schema.GAIT_FIELDS)
 """Fields that remember earlier steps, not part of a set state: skipped in check 1, drawn at random for check 2,
@@ -67,10 +69,11 @@ ROLLOUT_TOL = {
 }
 """Check 3, MJX vs MuJoCo CPU: max abs error over the 1 s rollout (float32 MJX vs float64 MuJoCo; measured
 on the CPU, plain.yaml: ~2e-6 on poses, 3e-5 on joints, 2e-3 rad/s on joint speeds, 5e-4 m/s on foot speeds).
-``episode_time`` is the same float32 sum of ``dt`` in every backend.  ``foot_contact`` and what is counted from
-it (``foot_first_contact``, ``foot_air_time``) are measured, not asserted: they step at the 0.5 mm contact
-threshold, so foot heights a few micrometres apart can flip a contact for one step and move an air time by a
-whole flight (MJX vs MuJoCo on plain.yaml: 0 on all three)."""
+The gait fields come from the task layer's rule (:mod:`rewardspec.task.gait`) on each backend's
+``foot_contact`` and ``dof_vel``; ``episode_time`` is the step count x ``dt``.  ``foot_contact`` and what is
+counted from it (``foot_first_contact``, ``foot_air_time``) are measured, not asserted: they step at the 0.5 mm
+contact threshold, so foot heights a few micrometres apart can flip a contact for one step and move an air time
+by a whole flight (MJX vs MuJoCo on plain.yaml: 0 on all three)."""
 
 ROLLOUT_ASSERTED = {"mjx"}  # backends whose rollout is asserted against the reference (PyBullet: reported)
 
@@ -239,14 +242,19 @@ def check_rollout(make, spec, names, reference: str, n: int, seconds: float, bar
         b = make(name, spec, n, seed=0)
         b.reset()
         set_state(b, init)
-        frames, agree = [], []
+        frames, agree, exploded = [], [], 0
+        start = {k: to_numpy(v).astype(np.float32) for k, v in b.state().items()}
+        gait, dof_vel = gait_reset(np, start["dof_vel"]), start["dof_vel"]
         for t in range(steps):
-            b.step(actions[t])
-            frames.append({k: to_numpy(v) for k, v in b.state().items()})
+            exploded += int(to_numpy(b.step(actions[t])).sum())  # counted, not reset: the traces say the rest
+            st = {k: to_numpy(v) for k, v in b.state().items()}
+            gait = advance_gait(np, gait, st["foot_contact"], dof_vel, spec.control.dt)  # the task layer's rule
+            dof_vel = st["dof_vel"]
+            frames.append({**st, **gait_fields(gait, np.float32(t + 1), spec.control.dt)})
             if hasattr(b, "engine_feet"):  # PyBullet: its own contact forces vs the geometric foot_contact
                 agree.append((b.engine_feet()[1] > CONTACT_FORCE_N) == (frames[-1]["foot_contact"] > 0.5))
         traces[name] = {k: np.stack([f[k] for f in frames]) for k in frames[0]}
-        extra[name] = {"nonfinite_resets": int(b.num_nonfinite_resets), "steps": steps, "envs": n}
+        extra[name] = {"exploded": exploded, "steps": steps, "envs": n}
         if agree:
             extra[name]["engine_contact_agreement"] = float(np.mean(agree))
         if hasattr(b, "close"):
@@ -269,18 +277,21 @@ def check_rollout(make, spec, names, reference: str, n: int, seconds: float, bar
 
 def check_robustness(backend, steps: int, rng: np.random.Generator) -> dict:
     """Check 4: random actions, periodic resets; every state finite, right shape and dtype."""
-    problems = []
+    problems, resets = [], 0
     n = backend.num_envs
     backend.reset()
     for t in range(steps):
-        backend.step((rng.uniform(-3.0, 3.0, (n, 12))).astype(np.float32))
+        exploded = to_numpy(backend.step((rng.uniform(-3.0, 3.0, (n, 12))).astype(np.float32))) > 0.5
+        if exploded.any():  # what the task layer does with an exploded env: re-spawn it
+            resets += int(exploded.sum())
+            backend.reset(np.flatnonzero(exploded))
         if t % 10 == 9:
             backend.reset(np.array([t % n]))
         st = backend.state()
-        if set(st) != set(schema.FIELDS):
-            problems.append(f"step {t}: fields {sorted(set(st) ^ set(schema.FIELDS))} differ from the schema")
+        if set(st) != set(schema.ENGINE_FIELDS):
+            problems.append(f"step {t}: fields {sorted(set(st) ^ set(schema.ENGINE_FIELDS))} differ from the schema")
             break
-        for key, f in schema.FIELDS.items():
+        for key, f in schema.ENGINE_FIELDS.items():
             a = st[key]
             if tuple(a.shape) != (n, *f.shape):
                 problems.append(f"step {t}: {key} has shape {tuple(a.shape)}, schema says {(n, *f.shape)}")
@@ -292,7 +303,7 @@ def check_robustness(backend, steps: int, rng: np.random.Generator) -> dict:
             break
     return {
         "steps": steps,
-        "nonfinite_resets": int(backend.num_nonfinite_resets),
+        "nonfinite_resets": resets,
         "problems": problems,
         "ok": not problems,
     }

@@ -122,12 +122,14 @@ _FIELDS: tuple[Field, ...] = (
 )
 
 FIELDS: dict[str, Field] = {f.name: f for f in _FIELDS}
-"""Every state field by name.  Backends must return exactly these keys."""
+"""Every state field by name: what a spec's rewards, terminations and observation read."""
 
 GAIT_FIELDS: tuple[str, ...] = ("episode_time", "foot_air_time", "foot_first_contact", "last_dof_vel")
-"""The fields with a memory of earlier steps: each backend carries them, clears them on reset and advances
-them once per policy step (``rewardspec.backends._common.advance_gait``); setting a root/joint state
-leaves them as they are."""
+"""The fields with a memory of earlier steps: the task layer carries them once for every backend, clears them
+on reset and advances them once per policy step (:mod:`rewardspec.task.gait`)."""
+
+ENGINE_FIELDS: dict[str, Field] = {k: f for k, f in FIELDS.items() if k not in GAIT_FIELDS}
+"""The fields of the engine's current state: what every backend's ``state()`` returns, exactly these keys."""
 
 GRAVITY = 9.81
 

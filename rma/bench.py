@@ -25,6 +25,7 @@ import time
 
 import torch
 
+from rewardspec.backends import BACKENDS
 from rma.build import load_spec, make_env
 from rma.config import TrainConfig, apply_overrides, default_device, set_torch_threads
 from rma.distributed import Dist
@@ -101,7 +102,7 @@ def bench(backend: str, spec_path: str, num_envs: int, steps: int, iterations: i
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point."""
     p = argparse.ArgumentParser(prog="python -m rma.bench", description=__doc__.splitlines()[0])
-    p.add_argument("--backend", required=True, choices=("mjx", "torch_mujoco", "pybullet"))
+    p.add_argument("--backend", required=True, choices=tuple(BACKENDS))
     p.add_argument("--spec", required=True)
     p.add_argument("--num-envs", type=int, default=16)
     p.add_argument("--steps", type=int, default=50)

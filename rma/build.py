@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import os
 
+from rewardspec.backends import BACKENDS
 from rma.config import EnvConfig
 from rma.errors import RMAError
-
-BACKEND_NAMES = ("mjx", "torch_mujoco", "pybullet")
 
 
 def load_spec(path: str):
@@ -35,8 +34,8 @@ def make_env(backend_name: str, spec, compiled, num_envs: int, seed: int, device
     from rewardspec.backends import BackendError, make
     from rma.env import RMAEnv
 
-    if backend_name not in BACKEND_NAMES:
-        raise RMAError(f"--backend {backend_name!r}: choose one of {', '.join(BACKEND_NAMES)}")
+    if backend_name not in BACKENDS:
+        raise RMAError(f"--backend {backend_name!r}: choose one of {', '.join(BACKENDS)}")
     if backend_name == "mjx" and str(device).startswith("cuda"):
         # JAX would grab 75 % of the GPU at import; leave room for the torch networks and rollout buffers
         os.environ.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", "0.5")

@@ -9,10 +9,21 @@ A checkpoint is a dict of tensors and plain Python values::
 
 Rebuilding networks from it needs only the checkpoint (see :func:`build_policy`).
 Weights (``NETWORK_KEYS``) are finite: :func:`save` refuses and :func:`load` rejects anything else.
+
+Integrity: :func:`save` adds ``tensors_sha256``, the SHA-256 of every tensor in the payload
+(:func:`tensor_digest`), and :func:`load` refuses a file whose tensors do not match it (a
+flipped byte in a weight).  ``config.spec_sha256`` is the hash of the spec the run trained on
+(:func:`spec_hash`); :func:`check_spec` compares it with the spec a resume, eval or student
+phase is given.  :func:`save` refuses a payload larger than the ``MAX_BYTES`` that
+:func:`load` accepts (:func:`check_size` tells before training starts).  Checkpoints written
+before these fields existed load without those checks.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import os
 import stat
 import warnings
@@ -47,14 +58,98 @@ def nonfinite_weights(payload: dict) -> list[str]:
     return [name for (name, _), ok in zip(named, finite, strict=True) if not ok]
 
 
+def _tensors(value, path: str = ""):
+    """Every tensor under ``value`` (dicts by sorted key, lists in order) with its path (``model.actor.0.weight``)."""
+    if isinstance(value, torch.Tensor):
+        yield path, value
+    elif isinstance(value, dict):
+        for key in sorted(value, key=str):
+            yield from _tensors(value[key], f"{path}.{key}" if path else str(key))
+    elif isinstance(value, (list, tuple)):
+        for i, item in enumerate(value):
+            yield from _tensors(item, f"{path}[{i}]")
+
+
+def tensor_digest(payload: dict) -> str:
+    """SHA-256 (hex) of every tensor of ``payload`` but the digest itself: path, dtype, shape and bytes of each."""
+    digest = hashlib.sha256()
+    for name, tensor in _tensors({k: v for k, v in payload.items() if k != "tensors_sha256"}):
+        flat = tensor.detach().to("cpu").contiguous().reshape(-1)
+        digest.update(f"{name}|{flat.dtype}|{tuple(tensor.shape)}|".encode())
+        digest.update(flat.view(torch.uint8).numpy().tobytes() if flat.numel() else b"")
+    return digest.hexdigest()
+
+
+def expected_bytes(payload: dict) -> int:
+    """About how many bytes ``payload`` takes saved; before the optimiser's first step, with room for Adam's
+    two moments of every learnt weight."""
+    total = sum(t.numel() * t.element_size() for _, t in _tensors(payload))
+    if not any(True for _ in _tensors(payload.get("optimizer", {}))):
+        total += 2 * sum(t.numel() * t.element_size() for _, t in _tensors({k: payload.get(k) for k in NETWORK_KEYS}))
+    return total
+
+
+def check_size(payload: dict, path: str) -> None:
+    """Refuse (one line) a payload whose checkpoint :func:`load` would refuse for its size."""
+    size = expected_bytes(payload)
+    if size > MAX_BYTES:
+        raise RMAError(f"checkpoint {path}: would take about {size} bytes, more than the {MAX_BYTES} a checkpoint "
+                       f"may have (rma refuses to load it); use smaller networks (model.*_hidden)")
+
+
 def save(path: str, payload: dict) -> None:
-    """Write ``payload`` to ``path`` atomically (see :func:`rma.rundir.atomic_write`); never non-finite weights."""
+    """Write ``payload`` to ``path`` atomically (see :func:`rma.rundir.atomic_write`) with its ``tensors_sha256``;
+    never non-finite weights, never a file larger than :func:`load` reads."""
     bad = nonfinite_weights(payload)
     if bad:
         raise RMAError(f"checkpoint {path}: not saved, non-finite weights in {', '.join(bad[:3])}"
                        f"{' ...' if len(bad) > 3 else ''}; the previous checkpoint is intact")
+    check_size(payload, path)
     payload = {"format": FORMAT, "version": VERSION, **payload}
-    atomic_write(path, lambda fh: torch.save(payload, fh))
+    payload["tensors_sha256"] = tensor_digest(payload)
+
+    def write(fh) -> None:
+        try:
+            torch.save(payload, fh)
+        except RuntimeError as exc:  # torch's writer reports a full disk as "unexpected pos ..."
+            raise OSError(f"torch.save failed: {(str(exc).strip().splitlines() or ['?'])[0][:120]}") from None
+
+    atomic_write(path, write)
+
+
+def spec_hash(spec) -> str:
+    """SHA-256 (hex) of a checked spec's normalised content: every section after ``extends`` was merged (so the
+    whole chain counts), expressions as the checker reads them; file names, positions and notes left out."""
+    from rewardspec.dsl.compiler import term_ir
+    from rewardspec.dsl.ir import render
+
+    data = dataclasses.asdict(spec)
+    for key in ("source", "notes"):
+        data.pop(key, None)
+    ir = term_ir(spec)
+    for section in ("rewards", "terminations", "metrics"):
+        for name, term in data[section].items():
+            term.pop("where", None)
+            term["expr"] = render(ir[section][name])
+    for obs in data["observations"]:
+        obs.pop("where", None)
+        obs["expr"] = render(ir["observations"][obs["name"]])
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def check_spec(ckpt: dict, spec_sha256: str, path: str, flag: str, allow: bool) -> bool:
+    """Whether the spec (its :func:`spec_hash`) differs from the one checkpoint ``path`` trained on.
+
+    A difference is a one-line :class:`RMAError` unless ``allow`` (``--allow-spec-change``); a checkpoint
+    without a recorded hash (older rma) is taken as matching.
+    """
+    trained = ckpt.get("config", {}).get("spec_sha256") or ""
+    if not trained or trained == spec_sha256:
+        return False
+    if not allow:
+        raise RMAError(f"{flag}: the spec (sha256 {spec_sha256[:12]}) is not the one {path} was trained on "
+                       f"({trained[:12]}); pass --allow-spec-change to use it anyway (recorded)")
+    return True
 
 
 def load(path: str) -> dict:
@@ -84,21 +179,51 @@ def load(path: str) -> dict:
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise RMAError(f"checkpoint {path}: not an rma checkpoint (no format={FORMAT!r} marker)")
     if ckpt.get("version") != VERSION:
-        raise RMAError(f"checkpoint {path}: version {ckpt.get('version')!r}, this rma reads version {VERSION}")
+        raise RMAError(f"checkpoint {path}: version {_short(ckpt.get('version'))}, this rma reads version {VERSION}")
     missing = [k for k in _REQUIRED if k not in ckpt]
     if ckpt.get("kind") == "student" and "adaptation" not in ckpt:
         missing.append("adaptation")
     if missing:
         raise RMAError(f"checkpoint {path}: missing {', '.join(missing)}")
     if ckpt["kind"] not in ("teacher", "student"):
-        raise RMAError(f"checkpoint {path}: unknown kind {ckpt['kind']!r}")
+        raise RMAError(f"checkpoint {path}: unknown kind {_short(ckpt['kind'])}")
     if not isinstance(ckpt["iteration"], int) or not isinstance(ckpt["config"], dict) \
             or not all(isinstance(ckpt[k], dict) for k in NETWORK_KEYS if ckpt.get(k) is not None):
         raise RMAError(f"checkpoint {path}: malformed (iteration, config or weights of the wrong type)")
+    _check_metadata(ckpt, path)
+    if "tensors_sha256" in ckpt and ckpt["tensors_sha256"] != tensor_digest(ckpt):
+        raise RMAError(f"checkpoint {path}: its tensors do not match their SHA-256 (the file is corrupt or was "
+                       f"edited); refusing it")
     bad = nonfinite_weights(ckpt)
     if bad:
         raise RMAError(f"checkpoint {path}: non-finite weights in {', '.join(bad[:3])}")
     return ckpt
+
+
+def _short(value) -> str:
+    """A crafted field shown in an error: the repr of a short string or number, else only its type."""
+    if isinstance(value, (str, float)) or (isinstance(value, int) and abs(value) < 10 ** 12):
+        text = repr(value)
+        return text if len(text) <= 24 else text[:21] + "..."
+    return f"of type {type(value).__name__}"
+
+
+def _check_metadata(ckpt: dict, path: str) -> None:
+    """The plain fields a checkpoint's reader trusts: sizes, command names, observation layout, iteration."""
+    def whole(v, low=0, high=1 << 40) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool) and low <= v <= high
+
+    layout = ckpt.get("obs_layout")
+    ok = (whole(ckpt["iteration"]) and all(whole(ckpt[k], 1, 1 << 20) for k in ("obs_dim", "num_actions"))
+          and whole(ckpt["factor_dim"], 0, 1 << 20)
+          and isinstance(ckpt["commands"], (list, tuple)) and all(isinstance(c, str) for c in ckpt["commands"])
+          and (layout is None or (isinstance(layout, (list, tuple)) and all(
+              isinstance(e, (list, tuple)) and len(e) == 4 and isinstance(e[0], str) and whole(e[1], 1, 1 << 20)
+              and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in e[2:]) for e in layout)))
+          and isinstance(ckpt.get("tensors_sha256", ""), str))
+    if not ok:
+        raise RMAError(f"checkpoint {path}: malformed metadata (iteration, sizes, commands or obs_layout of the "
+                       f"wrong type or out of range)")
 
 
 def build_policy(ckpt: dict, device, path: str = "checkpoint"):

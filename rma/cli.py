@@ -8,9 +8,10 @@ stderr, ``rma: error: ...``, with exit status 2.
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import sys
 
+from rewardspec.backends import BACKENDS
 from rma.errors import RMAError
 
 
@@ -42,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
 
     t = sub.add_parser("train", help="train a teacher (PPO) or a student (adaptation module)")
-    t.add_argument("--backend", choices=("mjx", "torch_mujoco", "pybullet"))
+    t.add_argument("--backend", choices=tuple(BACKENDS))
     t.add_argument("--spec", help="rewardspec YAML spec")
     t.add_argument("--phase", choices=("teacher", "student"))
     t.add_argument("--teacher", help="teacher checkpoint or run directory (student phase)")
@@ -64,11 +65,14 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="config override, e.g. ppo.learning_rate=3e-4 (repeatable)")
     t.add_argument("--quiet", action="store_true", help="no progress bar (terminal) or status lines (logs)")
+    t.add_argument("--allow-spec-change", action="store_true",
+                   help="resume, or train a student of --teacher, on a spec other than the one it trained on "
+                        "(recorded in config.json as spec_changes)")
 
     for name, helptext in (("eval", "measure a checkpoint"), ("play", "render a checkpoint to mp4/gif")):
         e = sub.add_parser(name, help=helptext, description=helptext + ".")
         e.add_argument("--checkpoint", required=True, help="checkpoint file or run directory (its latest.pt)")
-        e.add_argument("--backend", required=True, choices=("mjx", "torch_mujoco", "pybullet"),
+        e.add_argument("--backend", required=True, choices=tuple(BACKENDS),
                        help="simulator to roll the policy out on (any backend: sim2sim)")
         e.add_argument("--spec", required=True, help="rewardspec YAML spec (same commands as the checkpoint's)")
         default_envs = 1024 if name == "eval" else 1
@@ -83,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="hold a command at a value, e.g. --command vel=1.0 (repeatable)")
         e.add_argument("--spawn-level", type=int, default=0,
                        help="pit_stairs ring every env starts on (default 0, the pit floor)")
+        e.add_argument("--allow-spec-change", action="store_true",
+                       help="use a spec other than the one the checkpoint trained on (same observation layout)")
         if name == "eval":
             e.add_argument("--json", help="write the metrics here")
         else:
@@ -129,14 +135,50 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+_SIZE_FLAGS = (("num_envs", "envs"), ("eval_envs", "envs"), ("seconds", "seconds"), ("eval_seconds", "seconds"),
+               ("play_seconds", "seconds"), ("seed", "seed"))  # flag -> bound in rewardspec.limits.BOUNDS
+
+
+def check_flags(args) -> None:
+    """Refuse (one line) eval, play and report flags out of range: sizes and counts against
+    :data:`rewardspec.limits.BOUNDS`, finite seconds and fps, a ``--device`` torch can name.
+
+    ``train``'s flags are checked with the rest of its config (:func:`rma.config.validate`).
+    """
+    import math
+
+    from rewardspec.limits import over_bound
+    from rma.config import DEVICE
+
+    if args.cmd == "train":
+        return
+    for flag, bound in _SIZE_FLAGS:
+        value = getattr(args, flag, None)
+        if value is None:
+            continue
+        name, lowest = "--" + flag.replace("_", "-"), 1 if flag.endswith("envs") else 0
+        if not math.isfinite(value) or value < lowest or (flag.endswith("seconds") and value <= 0):
+            raise RMAError(f"{name} {value:g}: must be a number {'>= 0' if flag == 'seed' else '> 0'}")
+        too_big = over_bound(bound, value)
+        if too_big:
+            raise RMAError(f"{name}: {too_big}")
+    fps = getattr(args, "fps", None)
+    if fps is not None and not (math.isfinite(fps) and fps >= 1):
+        raise RMAError(f"--fps {fps:g}: must be a number >= 1")
+    device = getattr(args, "device", "")
+    if device and not DEVICE.fullmatch(device):
+        raise RMAError(f"--device {device[:40]!r}: choose cpu, cuda or cuda:N")
+
+
 def _run(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
+    check_flags(args)
     if args.cmd == "train":
         from rma.train import train
 
         flags = {k: getattr(args, k) for k in ("backend", "spec", "phase", "teacher", "init_from", "num_envs",
                                               "iterations", "seed", "device", "run_dir", "max_minutes",
-                                              "save_interval")}
+                                              "save_interval", "allow_spec_change")}
         train(flags, args.set, resume=args.resume or "", quiet=args.quiet)
         return 0
     if args.cmd == "curve":
@@ -168,23 +210,25 @@ def _run(argv: list[str] | None) -> int:
     commands = _key_values(args.command, "--command")
     if args.cmd == "eval":
         from rma.evaluate import evaluate, format_table
+        from rma.rundir import atomic_write, strict_json
 
+        if args.json and os.path.isdir(args.json):  # before the eval, not after it
+            raise RMAError(f"--json {args.json}: is a directory; give a file name such as --json eval.json")
         result = evaluate(args.checkpoint, args.backend, args.spec, args.num_envs, args.seconds, device,
-                          args.seed, commands, args.spawn_level)
+                          args.seed, commands, args.spawn_level, args.allow_spec_change)
         print(format_table(result))
         if args.json:
-            try:
-                with open(args.json, "w") as fh:
-                    json.dump(result, fh, indent=2)
-            except OSError as exc:
-                raise RMAError(f"--json {args.json}: {exc.strerror}") from None
-            print(f"rma: wrote {args.json}")
+            text, replaced = strict_json(result)  # jq and JSON.parse read it: NaN and inf are written as null
+            atomic_write(args.json, lambda fh: fh.write(text + "\n"), mode="w")
+            note = f" (null for the non-finite {', '.join(replaced[:4])}{' ...' if len(replaced) > 4 else ''})"
+            print(f"rma: wrote {args.json}" + (note if replaced else ""))
         return 0
     from rma.play import play
 
     play(args.checkpoint, args.backend, args.spec, args.out, plot=args.plot, seconds=args.seconds,
          num_envs=args.num_envs, device=device, seed=args.seed, commands=commands,
-         spawn_level=args.spawn_level, width=args.width, height=args.height, fps=args.fps)
+         spawn_level=args.spawn_level, width=args.width, height=args.height, fps=args.fps,
+         allow_spec_change=args.allow_spec_change)
     return 0
 
 
@@ -193,7 +237,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _run(argv)
     except RMAError as exc:
-        print(f"rma: error: {exc}", file=sys.stderr)
+        shown = "".join(c if c.isprintable() else ascii(c)[1:-1] for c in str(exc))  # one line; no escapes, no bidi
+        print(f"rma: error: {shown}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("rma: interrupted", file=sys.stderr)

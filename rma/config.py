@@ -8,10 +8,13 @@ checkpoint, so that ``--resume`` and ``rma eval`` rebuild the same networks.
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
 from dataclasses import dataclass, field
 
 import yaml
 
+from rewardspec.limits import over_bound
 from rma.errors import RMAError
 
 
@@ -87,6 +90,8 @@ class TrainConfig:
     keep_checkpoints: bool = True  # also keep model_<iteration>.pt every save_interval (else latest.pt only)
     max_minutes: float = 0.0  # stop cleanly (and checkpoint) after this much wall time; 0 = no time limit
     torch_threads: int = 0  # torch intra-op threads; 0 = 1 on a CPU device (the simulator owns the cores)
+    spec_sha256: str = ""  # rma.checkpoint.spec_hash of the spec (set by the trainer, checked on resume and eval)
+    spec_changes: str = ""  # "<old>-><new> at iteration N; ..." of every --allow-spec-change (set by the trainer)
     env: EnvConfig = field(default_factory=EnvConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
@@ -141,6 +146,10 @@ RETIRED = {
 """Keys of older configs, now declared by the spec: ignored in stored configs, refused by ``--set``."""
 
 
+_NOT_SETTABLE = {"run_dir": "give --run-dir instead (a resumed run keeps its own directory)",
+                 "spec_sha256": "the trainer records the spec's hash itself", "spec_changes": "recorded by the trainer"}
+
+
 def from_dict(data: dict) -> TrainConfig:
     """Rebuild a :class:`TrainConfig` from :func:`to_dict` output (unknown keys are errors, retired ones skipped)."""
     cfg = TrainConfig()
@@ -156,6 +165,8 @@ def apply_overrides(cfg: TrainConfig, items: list[str]) -> TrainConfig:
         if "=" not in item:
             raise RMAError(f"--set {item!r}: expected key=value, e.g. ppo.learning_rate=3e-4")
         key, text = item.split("=", 1)
+        if key.strip() in _NOT_SETTABLE:
+            raise RMAError(f"--set {key.strip()}: {_NOT_SETTABLE[key.strip()]}")
         if key.strip() in RETIRED:
             raise RMAError(f"--set {key.strip()}: no longer a trainer setting; {RETIRED[key.strip()]}")
         try:
@@ -195,11 +206,11 @@ def _coerce(current, value, where: str):
     if kind is bool:
         if isinstance(value, bool):
             return value
-        raise RMAError(f"{where}: expected true/false, got {value!r}")
+        raise RMAError(f"{where}: expected true/false, got {_short(value)}")
     if kind is int:
         if isinstance(value, int) and not isinstance(value, bool):
             return value
-        raise RMAError(f"{where}: expected an integer, got {value!r}")
+        raise RMAError(f"{where}: expected an integer, got {_short(value)}")
     if kind is float:
         if isinstance(value, str):  # YAML 1.1 reads "3e-4" as a string
             try:
@@ -207,8 +218,14 @@ def _coerce(current, value, where: str):
             except ValueError:
                 pass
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
-        raise RMAError(f"{where}: expected a number, got {value!r}")
+            try:
+                value = float(value)
+            except OverflowError:
+                value = math.inf
+            if not math.isfinite(value):
+                raise RMAError(f"{where}: expected a finite number, got {value}")
+            return value
+        raise RMAError(f"{where}: expected a number, got {_short(value)}")
     if kind is str:
         return "" if value is None else str(value)
     if kind is tuple:
@@ -216,5 +233,72 @@ def _coerce(current, value, where: str):
             value = [value]
         if isinstance(value, (list, tuple)) and all(isinstance(v, int) and v > 0 for v in value):
             return tuple(value)
-        raise RMAError(f"{where}: expected a list of positive integers, got {value!r}")
+        raise RMAError(f"{where}: expected a list of positive integers, got {_short(value)}")
     raise RMAError(f"{where}: cannot set a value of type {kind.__name__}")  # pragma: no cover
+
+
+def _short(value) -> str:
+    """``repr(value)`` cut to 60 characters (a --set value or a stored config may be anything)."""
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10 ** 30 else "a huge integer"
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+# (field, lowest, bound name in rewardspec.limits.BOUNDS or None): whole numbers >= lowest, at most the bound
+_COUNTS = (("ppo.num_steps_per_env", 1, "steps_per_env"), ("ppo.num_learning_epochs", 1, "epochs"),
+           ("ppo.num_mini_batches", 1, "minibatches"), ("student.num_steps_per_env", 1, "steps_per_env"),
+           ("env.history_len", 1, "history"), ("model.latent_dim", 1, "width"),
+           ("model.adaptation_channels", 1, "width"), ("torch_threads", 0, None), ("num_envs", 1, "envs"),
+           ("seed", 0, "seed"))
+# (field, low, high, low included): floats in a range
+_RANGES = (("ppo.learning_rate", 0.0, math.inf, True), ("student.learning_rate", 0.0, math.inf, True),  # 0: frozen
+           ("ppo.max_grad_norm", 0.0, math.inf, False), ("student.max_grad_norm", 0.0, math.inf, False),
+           ("ppo.clip_param", 0.0, math.inf, False), ("ppo.desired_kl", 0.0, math.inf, False),
+           ("ppo.gamma", 0.0, 1.0, True), ("ppo.lam", 0.0, 1.0, True), ("ppo.value_loss_coef", 0.0, math.inf, True),
+           ("ppo.entropy_coef", 0.0, math.inf, True), ("env.clip_obs", 0.0, math.inf, False),
+           ("env.noise_level", 0.0, math.inf, True), ("model.init_noise_std", 0.0, math.inf, False),
+           ("save_minutes", 0.0, math.inf, False), ("max_minutes", 0.0, math.inf, True))
+DEVICE = re.compile(r"cpu|cuda(:\d{1,3})?")
+
+
+def _get(cfg, dotted: str):
+    for part in dotted.split("."):
+        cfg = getattr(cfg, part)
+    return cfg
+
+
+def validate(cfg: TrainConfig) -> None:
+    """Refuse (one line) a config whose sizes, counts or rates no run can use, naming the field and the bound.
+
+    Counts are whole numbers within :data:`rewardspec.limits.BOUNDS`, rates finite and in range,
+    network widths and depths bounded, ``device`` ``cpu``, ``cuda`` or ``cuda:N``, and there are
+    no more minibatches than samples per iteration.
+    """
+    for name, lowest, bound in _COUNTS:
+        value = _get(cfg, name)
+        if value < lowest:
+            raise RMAError(f"{name} {value}: must be >= {lowest}")
+        too_big = bound and over_bound(bound, value)
+        if too_big:
+            raise RMAError(f"{name}: {too_big}")
+    for name, low, high, closed in _RANGES:
+        value = _get(cfg, name)
+        if not (math.isfinite(value) and (low <= value if closed else low < value) and value <= high):
+            interval = f"{'[' if closed else '('}{low:g}, {high:g}]" if high != math.inf else \
+                f"{'>=' if closed else '>'} {low:g}"
+            raise RMAError(f"{name} {value:g}: must be {'in ' if high != math.inf else ''}{interval}")
+    for name in ("actor_hidden", "critic_hidden", "encoder_hidden"):
+        sizes = getattr(cfg.model, name)
+        too_big = over_bound("layers", len(sizes)) or next(filter(None, (over_bound("width", w) for w in sizes)), None)
+        if too_big:
+            raise RMAError(f"model.{name}: {too_big}")
+    for name in ("spec", "run_dir", "teacher", "init_from"):  # they reach TensorBoard, plots and JSON
+        try:
+            getattr(cfg, name).encode("utf-8")
+        except UnicodeEncodeError:
+            raise RMAError(f"{name} {ascii(getattr(cfg, name))[:80]}: not a valid UTF-8 name; rename it") from None
+    if cfg.device and not DEVICE.fullmatch(cfg.device):
+        raise RMAError(f"--device {_short(cfg.device)}: choose cpu, cuda or cuda:N")
+    samples = cfg.num_envs * cfg.ppo.num_steps_per_env
+    if cfg.phase == "teacher" and cfg.ppo.num_mini_batches > samples:
+        raise RMAError(f"ppo.num_mini_batches {cfg.ppo.num_mini_batches}: more than the {samples} samples of an "
+                       f"iteration (num_envs x ppo.num_steps_per_env); a minibatch needs at least one")

@@ -8,6 +8,12 @@ of ``episode_s``), mean reward per step, forward speed, and each reward term's
 mean episode sum (``Episode_Reward/<term>``), against env steps or wall time.
 An iteration without a fall rate (nothing counted) is skipped, not drawn as
 zero.
+
+User text (run-dir names, labels, spec names) is drawn as plain text: no mathtext
+(:data:`PLAIN_TEXT`), control and bidi characters shown as ``<U+XXXX>`` (:func:`visible`),
+and every label in the legend, also one starting with ``_`` (which matplotlib would hide).
+The output's extension is checked before any work (:func:`check_image_out`) and the file
+is written atomically, never through a symlink.
 """
 
 from __future__ import annotations
@@ -19,12 +25,38 @@ import os
 
 from rma.errors import RMAError
 from rma.logger import TERM_PREFIX
+from rma.rundir import atomic_write
 
 METRICS = ("fall_rate", "survival", "episode_length_frac", "mean_reward", "forward_speed")
 LABELS = {"fall_rate": "fall rate (falls / (falls + time-outs + running))", "survival": "survival (envs not fallen)",
           "episode_length_frac": "episode length / episode_s", "mean_reward": "mean reward per step",
           "forward_speed": "forward speed (m/s)"}
 _LEGACY_TERM_PREFIX = "term/"  # metrics.csv columns of runs logged before Episode_Reward/
+PLAIN_TEXT = {"text.parse_math": False, "text.usetex": False}  # matplotlib rcParams: user text is never math
+IMAGE_FORMATS = ("png", "svg", "pdf")
+_INVISIBLE = {*range(0x00, 0x09), *range(0x0B, 0x20), *range(0x7F, 0xA0), 0x061C, 0x200E, 0x200F,
+              *range(0x202A, 0x202F), *range(0x2066, 0x206A)}  # controls and bidi marks, overrides, isolates
+
+
+def visible(text) -> str:
+    """``text`` with control characters and bidi controls shown as ``<U+XXXX>`` (tabs and newlines kept)."""
+    return "".join(f"<U+{ord(c):04X}>" if ord(c) in _INVISIBLE else c for c in str(text))
+
+
+def check_image_out(path: str, flag: str = "--out") -> str:
+    """The image format of ``path`` (``png``, ``svg`` or ``pdf``, from its extension), or a one-line error,
+    before any work: no extension, another one, or a directory."""
+    ext = os.path.splitext(path)[1].lower().lstrip(".")
+    if os.path.isdir(path):
+        raise RMAError(f"{flag} {path}: is a directory; give a file name such as {flag} curve.png")
+    if ext not in IMAGE_FORMATS:
+        raise RMAError(f"{flag} {path}: the file name must end in .{', .'.join(IMAGE_FORMATS)}")
+    return ext
+
+
+def save_figure(fig, path: str, fmt: str, dpi: int = 110) -> None:
+    """``fig`` written to ``path`` atomically (never through a symlink) in ``fmt``."""
+    atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi))
 
 
 def term_colors(n: int) -> list[tuple[float, float, float, float]]:
@@ -101,36 +133,47 @@ def plot_curves(run_dirs: list[str], out: str, labels: list[str] | None = None, 
 
     if x not in ("steps", "minutes"):
         raise RMAError(f"--x {x}: choose steps or minutes")
-    labels = labels or [os.path.basename(os.path.normpath(d)) for d in run_dirs]
+    fmt = check_image_out(out)
+    labels = [visible(label) for label in labels or [os.path.basename(os.path.normpath(d)) for d in run_dirs]]
     curves = [load_curve(d) for d in run_dirs]
+    with matplotlib.rc_context(PLAIN_TEXT):
+        fig = _draw(plt, run_dirs, curves, labels, x)
+    save_figure(fig, out, fmt)
+    plt.close(fig)
+
+
+def _draw(plt, run_dirs: list[str], curves: list[dict], labels: list[str], x: str):
+    """The figure of :func:`plot_curves`; legends get their artists explicitly (labels may start with '_')."""
     fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
     panels = list(axes.flat)
     styles = ("-", "--", ":", "-.")
     names = list(dict.fromkeys(name for c in curves for name in c["terms"]))  # a term keeps its colour in every run
     color = dict(zip(names, term_colors(len(names)), strict=True))
+    legends: dict[int, list] = {0: [], len(panels) - 1: []}  # panel -> [(artist, label)]
     for i, (c, label) in enumerate(zip(curves, labels, strict=True)):
         xs = c["steps"] if x == "steps" else [w / 60 for w in c["wall_s"]]
-        for ax, key in zip(panels, METRICS, strict=False):
-            ax.plot(*_finite(xs, c[key]), label=label, lw=1.2)
+        for j, (ax, key) in enumerate(zip(panels, METRICS, strict=False)):
+            line = ax.plot(*_finite(xs, c[key]), lw=1.2, label=label)[0]
+            legends[0] += [(line, label)] if j == 0 else []
         for name, values in c["terms"].items():
             prefix = f"{label}: " if len(curves) > 1 else ""
-            panels[-1].plot(*_finite(xs, values), ls=styles[i % len(styles)], lw=1.0, label=prefix + name,
-                            color=color[name])
+            line = panels[-1].plot(*_finite(xs, values), ls=styles[i % len(styles)], lw=1.0, color=color[name],
+                                   label=prefix + visible(name))[0]
+            legends[len(panels) - 1].append((line, line.get_label()))
     for ax, key in zip(panels, METRICS, strict=False):
         ax.set_ylabel(LABELS[key])
         if not any(not math.isnan(v) for c in curves for v in c[key]):  # e.g. a run logged before this metric
             ax.text(0.5, 0.5, "not in metrics.csv", ha="center", va="center", transform=ax.transAxes, color="0.4")
     panels[-1].set_ylabel("mean episode sum per term")
-    if any(c["terms"] for c in curves):
-        panels[-1].legend(fontsize=6, ncol=2)
-    panels[0].legend(fontsize=8)
+    for index, entries in legends.items():
+        if entries:
+            panels[index].legend(*zip(*entries, strict=True), fontsize=8 if index == 0 else 6,
+                                 ncol=1 if index == 0 else 2)
     for ax in panels:
         ax.grid(alpha=0.3)
         ax.set_xlabel("env steps" if x == "steps" else "wall time (min)")
-    titles = [run_title(d) if len(run_dirs) == 1 else f"{label}: {run_title(d)}"
+    titles = [visible(run_title(d)) if len(run_dirs) == 1 else f"{label}: {visible(run_title(d))}"
               for d, label in zip(run_dirs, labels, strict=True)]
     fig.suptitle("\n".join(titles), fontsize=9)
     fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    return fig

@@ -26,8 +26,6 @@ from rma.config import EnvConfig
 from rma.errors import RMAError
 from rma.metrics import EpisodeStats
 
-NUM_ACTIONS = 12
-
 
 @dataclass
 class Step:
@@ -69,8 +67,14 @@ class StepwiseDriver:
         return out
 
     def state(self) -> dict:
-        """The canonical state after the last step's resets."""
-        return self.engine.state(None)
+        """The canonical state after the last step's resets, the task's gait fields included."""
+        return self.task.full_state(self.engine.state(None), self.ts)
+
+    def adopt_backend_state(self) -> None:
+        """Continue from the backend's current state (after a test or tool edited it through the backend):
+        the next step's ``last_dof_vel`` is the edited joint velocity; the other gait fields carry on."""
+        self.engine.invalidate()
+        self.ts = self.ts._replace(dof_vel=self.engine.state(None)["dof_vel"])
 
     def ts_torch(self):
         """The task state after the last step (torch already)."""
@@ -138,6 +142,7 @@ class RMAEnv:
         self.nonfinite_terms = torch.zeros(len(self.term_names), device=self.device)
         self.nonfinite_obs = torch.zeros(self.obs_dim, device=self.device)
         self.invalid_steps = torch.zeros((), device=self.device)  # env-steps masked (any non-finite cause)
+        self.exploded_steps = torch.zeros((), device=self.device)  # of those, the engine's state exploded
         self.recorded_steps = 0  # env-steps recorded since the last read_nonfinite (a host count)
         self.last_terms: dict[str, torch.Tensor] = {}
         self.num_levels = self.task.num_levels
@@ -182,6 +187,7 @@ class RMAEnv:
         self.nonfinite_terms += out.bad_terms.reshape(-1, len(self.term_names)).sum(0)
         self.nonfinite_obs += out.bad_obs_columns.reshape(-1, self.obs_dim).sum(0)
         self.invalid_steps += out.invalid.sum()
+        self.exploded_steps += out.exploded.sum()
         self.recorded_steps += out.invalid.numel()
 
     def running_episodes(self) -> torch.Tensor:
@@ -203,13 +209,14 @@ class RMAEnv:
         """Non-finite counts since the last read (one host read), then zeroed.
 
         ``nonfinite_total``: env-steps masked as invalid; ``samples``: env-steps recorded;
-        ``by_name``: ``reward/<term>`` (envs) and ``obs/<block>`` (entries) with a count > 0, largest first.
+        ``by_name``: ``reward/<term>`` (envs), ``obs/<block>`` (entries) and ``physics/exploded`` (envs whose
+        engine state went non-finite or ran away) with a count > 0, largest first.
         """
-        values = torch.cat([self.nonfinite_terms, self.nonfinite_obs, self.invalid_steps[None]]).tolist()
+        values = torch.cat([self.nonfinite_terms, self.nonfinite_obs, self.exploded_steps[None],
+                            self.invalid_steps[None]]).tolist()
         samples = self.recorded_steps
-        self.nonfinite_terms.zero_()
-        self.nonfinite_obs.zero_()
-        self.invalid_steps.zero_()
+        for counter in (self.nonfinite_terms, self.nonfinite_obs, self.exploded_steps, self.invalid_steps):
+            counter.zero_()
         self.recorded_steps = 0
         by_name = {f"reward/{n}": int(v) for n, v in zip(self.term_names, values, strict=False) if v}
         col = len(self.term_names)
@@ -218,6 +225,8 @@ class RMAEnv:
             col += size
             if count:
                 by_name[f"obs/{name}"] = count
+        if values[-2]:
+            by_name["physics/exploded"] = int(values[-2])
         return {"nonfinite_total": int(values[-1]), "samples": samples,
                 "by_name": dict(sorted(by_name.items(), key=lambda kv: -kv[1]))}
 

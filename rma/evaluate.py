@@ -67,8 +67,11 @@ def fix_commands(env, fixed: dict[str, float]) -> None:
 
 
 def prepare(ckpt_path: str, backend: str, spec_path: str, num_envs: int, device: str, seed: int,
-            commands: dict[str, float] | None = None, spawn_level: int = 0):
-    """Load checkpoint and spec, build the env (curriculum off, fixed spawn ring); returns ``(env, policy, ckpt)``."""
+            commands: dict[str, float] | None = None, spawn_level: int = 0, allow_spec_change: bool = False):
+    """Load checkpoint and spec, build the env (curriculum off, fixed spawn ring); returns ``(env, policy, ckpt)``.
+
+    A spec other than the one the checkpoint trained on is refused unless ``allow_spec_change``
+    (then ``ckpt["spec_changed"]`` is True)."""
     if str(device).startswith("cuda") and not torch.cuda.is_available():
         raise RMAError(f"--device {device}: no CUDA device visible to torch")
     ckpt = checkpoint.load(ckpt_path)
@@ -76,6 +79,8 @@ def prepare(ckpt_path: str, backend: str, spec_path: str, num_envs: int, device:
     cfg.env.curriculum = False
     set_torch_threads(0, device)
     spec, compiled = load_spec(spec_path)
+    ckpt["spec_changed"] = checkpoint.check_spec(ckpt, checkpoint.spec_hash(spec), ckpt_path, f"--spec {spec_path}",
+                                                 allow_spec_change)
     torch.manual_seed(seed)
     history = cfg.env.history_len if ckpt["kind"] == "student" else 0
     env = make_env(backend, spec, compiled, num_envs, seed, device, cfg.env, history_len=history)
@@ -90,11 +95,12 @@ def prepare(ckpt_path: str, backend: str, spec_path: str, num_envs: int, device:
 
 def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024, seconds: float = 20.0,
              device: str = "cpu", seed: int = 0, commands: dict[str, float] | None = None,
-             spawn_level: int = 0) -> dict:
+             spawn_level: int = 0, allow_spec_change: bool = False) -> dict:
     """Roll the checkpoint's policy out for ``seconds``; returns the metrics dict of ``rma eval``."""
     if seconds <= 0:
         raise RMAError(f"--seconds {seconds}: must be > 0")
-    env, policy, ckpt = prepare(ckpt_path, backend, spec_path, num_envs, device, seed, commands, spawn_level)
+    env, policy, ckpt = prepare(ckpt_path, backend, spec_path, num_envs, device, seed, commands, spawn_level,
+                                allow_spec_change)
     env.reset()
     env.stats.reset()
     steps = max(1, int(math.ceil(seconds / env.dt)))
@@ -108,8 +114,7 @@ def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024,
     result.update(env.stats.fall_causes_read())
     result.update(num_envs=env.num_envs, seconds=steps * env.dt, backend=backend, spec=spec_path,
                   checkpoint=ckpt_path, kind=ckpt["kind"], iteration=int(ckpt["iteration"]),
-                  nonfinite_resets=int(getattr(env.backend, "num_nonfinite_resets", 0)),
-                  commands=dict(commands or {}), spawn_level=spawn_level)
+                  commands=dict(commands or {}), spawn_level=spawn_level, spec_changed=ckpt["spec_changed"])
     return result
 
 

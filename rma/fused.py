@@ -18,23 +18,23 @@ from typing import NamedTuple
 
 import torch
 
+from rewardspec.state import NUM_JOINTS
 from rewardspec.task import StepOut, episode_reset, episode_step
 from rewardspec.task.engines import MjxEngine
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
-NUM_ACTIONS = 12
 
 
 def _columns(task, factor_dim: int) -> list[tuple[str, int]]:
     """The packed buffer's layout: (StepOut field or extra, width), in order."""
     d, t, c = task.obs_dim, len(task.term_names), len(task.command_names)
     return [("obs", d), ("factors", factor_dim), ("reward", 1), ("done", 1), ("time_out", 1), ("terminated", 1),
-            ("invalid", 1), ("ep_reward", 1), ("ep_length", 1), ("ep_terms", t), ("speed", 1), ("track_error", 1),
-            ("level", 1), ("height_interval", 1), ("fall_cause", 4 + len(task.termination_names)),
+            ("invalid", 1), ("exploded", 1), ("ep_reward", 1), ("ep_length", 1), ("ep_terms", t), ("speed", 1),
+            ("track_error", 1), ("level", 1), ("height_interval", 1), ("fall_cause", 4 + len(task.termination_names)),
             ("episode_length", 1), ("commands", c)]
 
 
-_BOOLS = ("done", "time_out", "terminated", "invalid")
+_BOOLS = ("done", "time_out", "terminated", "invalid", "exploded")
 
 
 class TaskView(NamedTuple):
@@ -151,8 +151,10 @@ class FusedDriver:
         return out
 
     def adopt_backend_state(self) -> None:
-        """Continue from the backend's current state (after a test or tool edited it through the backend)."""
+        """Continue from the backend's current state (after a test or tool edited it through the backend):
+        the next step's ``last_dof_vel`` is the edited joint velocity; the other gait fields carry on."""
         self._es = self.jax.tree_util.tree_map(self.jnp.copy, self.backend.env_state)
+        self._ts = self._ts._replace(dof_vel=self.jnp.array(self.backend.state()["dof_vel"], copy=True))
 
     def ts_torch(self) -> TaskView:
         """Episode lengths and commands after the last step (torch views)."""
@@ -167,8 +169,9 @@ class FusedDriver:
         return self._factors
 
     def state(self) -> dict:
-        """The canonical state after the last step (torch copies)."""
-        return {k: self._torch(v).clone() for k, v in self.backend.state().items()}
+        """The canonical state after the last step, the task's gait fields included (torch copies)."""
+        full = self.task.full_state(self.backend.state(), self._ts)
+        return {k: self._torch(v).clone() for k, v in full.items()}
 
     def spawn_levels(self) -> torch.Tensor:
         """Spawn rings, long (N,)."""
@@ -217,7 +220,7 @@ class FusedDriver:
         ys, counts = self._torch(ys), self._torch(counts)
         out, view = self.unpack(ys[..., :self.width], counts)
         self._view = TaskView(view.episode_length[-1], view.commands[-1])  # after the rollout's last step
-        a = NUM_ACTIONS
+        a = NUM_JOINTS
         rest = ys[..., self.width:]
         extra = {"actions": rest[..., :a], "log_prob": rest[..., a], "value": rest[..., a + 1],
                  "mu": rest[..., a + 2:a + 2 + a]}
@@ -297,22 +300,3 @@ def policy_forward(jnp, params: dict, obs, factors, act: str, clip: float):
     value = mlp_forward(jnp, params["critic"], jnp.concatenate([obs_n, fac_n], axis=-1), act)[:, 0]
     return mean, value
 
-
-def jax_uniform_source(seed, num_envs: int, num_uniforms: int, device, acting: bool = False):
-    """The fused driver's per-step uniform draws as a torch callable, for a step-by-step twin (tests).
-
-    ``seed`` an int (as the driver's) or a JAX key to continue from; ``acting``: the key chain of
-    :meth:`FusedDriver.rollout`, which also splits off the action noise.
-    """
-    import jax
-
-    state = {"key": jax.random.PRNGKey(seed) if isinstance(seed, int) else seed}
-
-    def draw() -> torch.Tensor:
-        if acting:
-            state["key"], _ = jax.random.split(state["key"])
-        state["key"], sub = jax.random.split(state["key"])
-        u = jax.random.uniform(sub, (num_envs, num_uniforms), jax.numpy.float32)
-        return torch.from_dlpack(u).to(device).clone()
-
-    return draw

@@ -97,9 +97,14 @@ def _adopt(backend: str) -> None:
 
 
 def open_renderer(model, height: int, width: int):
-    """A ``mujoco.Renderer`` on :func:`choose`'s backend; a GL failure is one line (no GLFW warnings before it)."""
+    """A ``mujoco.Renderer`` on :func:`choose`'s backend; a GL failure is one line (no GLFW warnings before it).
+
+    The model's offscreen buffer is grown to ``width`` x ``height`` when smaller (the A1 model's is 640 x 480)."""
     backend = choose()
     import mujoco
+
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), int(width))
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), int(height))
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # GLFW warns (no DISPLAY, not initialised) before failing: the error says it

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import os
 import sys
 import time
@@ -35,7 +34,8 @@ import time
 import yaml
 
 from rewardspec.progress import Bar
-from rma.rundir import atomic_write
+from rma.errors import RMAError
+from rma.rundir import atomic_write, open_nofollow, strict_json
 
 TERM_PREFIX = "Episode_Reward/"  # CSV column / TensorBoard tag of each reward term's mean episode sum
 _LOG_EVERY_S = 30.0  # status lines in logs: at most one per this many seconds
@@ -92,12 +92,12 @@ class RunLogger:
         if not self.enabled:
             return
         for name, text in (("config.yaml", yaml.safe_dump(config, sort_keys=False)),
-                           ("config.json", json.dumps(config, indent=2))):
+                           ("config.json", strict_json(config)[0])):  # strict JSON: never NaN or Infinity
             atomic_write(os.path.join(self.run_dir, name), lambda fh, text=text: fh.write(text), mode="w")
 
     def _read_csv(self) -> tuple[list[str], list[list[str]], bool]:
         """Header, the rows as wide as it, and whether anything else (a row torn by a kill) was there."""
-        with open(self.csv_path, newline="") as fh:
+        with open_nofollow(self.csv_path, "r", newline="", errors="replace") as fh:
             text = fh.read()
         lines = list(csv.reader(io.StringIO(text)))
         columns = lines[0] if lines else []
@@ -125,12 +125,20 @@ class RunLogger:
             _, rows, _ = self._read_csv()
             self._columns = self._columns + [key for key in row if key not in self._columns]
             self._write_csv(self._columns, rows)
-        with open(self.csv_path, "a", newline="") as fh:
-            csv.writer(fh).writerow([row.get(c, "") for c in self._columns])
-        writer = self._tensorboard()
-        for key, value in row.items():
-            if writer is not None and key != "iteration" and isinstance(value, (int, float)):
-                writer.add_scalar(key if "/" in key else f"train/{key}", value, iteration)
+        try:
+            with open_nofollow(self.csv_path, "a", newline="") as fh:
+                csv.writer(fh).writerow([row.get(c, "") for c in self._columns])
+        except OSError as exc:  # a full disk or a read-only file system: one line (checkpoints are atomic)
+            raise RMAError(f"{self.csv_path}: cannot append ({exc.strerror or exc})") from None
+        try:
+            writer = self._tensorboard()
+            for key, value in row.items():
+                if writer is not None and key != "iteration" and isinstance(value, (int, float)):
+                    writer.add_scalar(key if "/" in key else f"train/{key}", value, iteration)
+        except Exception as exc:  # noqa: BLE001 - the writer's own I/O errors: stop TensorBoard, keep training
+            print(f"rma: TensorBoard logging stopped ({type(exc).__name__}: {str(exc)[:80]}); metrics.csv goes on",
+                  file=sys.stderr)
+            self._writer = False
         if not self.quiet:
             self._progress(iteration, metrics)
 

@@ -22,10 +22,12 @@ import torch
 
 from rewardspec.progress import Bar
 from rma import gl
+from rma.curve import check_image_out
 from rma.errors import RMAError
 from rma.evaluate import prepare
 
 _FPS_MAX = 50  # GIF frame delays are multiples of 10 ms: 50 fps at most
+_MAX_PIXELS = 4096  # --width/--height: the offscreen buffer is sized to fit (rma.gl.open_renderer), up to this
 MAX_TILES = 4  # envs shown side by side at most
 _CAMERA = {"distance": 1.6, "azimuth": 135.0, "elevation": -12.0}  # close enough that the A1 fills the frame
 
@@ -200,30 +202,34 @@ def write_video(path: str, frames: list[np.ndarray], fps: float) -> None:
                        "encoder); use a .gif") from None
 
 
-def plot_terms(path: str, run: Rollout, title: str = "") -> None:
-    """PNG of env 0's reward terms (scaled, per second) over the rollout, titled; episode ends dashed."""
+def plot_terms(path: str, run: Rollout, title: str = "", fmt: str = "png") -> None:
+    """An image (``fmt``: png, svg or pdf) of env 0's reward terms (scaled, per second) over the rollout, titled;
+    episode ends dashed.  User text is plain text (see :mod:`rma.curve`); the file is written atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rma.curve import term_colors
+    from rma.curve import PLAIN_TEXT, save_figure, term_colors, visible
 
     t = np.arange(run.terms.shape[0]) * run.dt
-    fig, ax = plt.subplots(figsize=(9, 4.5))
-    for i, (name, color) in enumerate(zip(run.term_names, term_colors(len(run.term_names)), strict=True)):
-        ax.plot(t, run.terms[:, i], label=name, lw=1.2, color=color)
-    for j, end in enumerate(t[run.dones]):
-        ax.axvline(end, color="k", ls="--", lw=0.8, label="episode end (env re-spawned)" if j == 0 else None)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("scaled reward term (per s)")
-    if title:
-        ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7, ncol=2)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fig.savefig(path, dpi=110)
+    with matplotlib.rc_context(PLAIN_TEXT):
+        fig, ax = plt.subplots(figsize=(9, 4.5))
+        legend = []  # given explicitly: matplotlib would hide a term named '_x'
+        for i, (name, color) in enumerate(zip(run.term_names, term_colors(len(run.term_names)), strict=True)):
+            legend.append((ax.plot(t, run.terms[:, i], lw=1.2, color=color, label=name)[0], name))
+        for j, end in enumerate(t[run.dones]):
+            line = ax.axvline(end, color="k", ls="--", lw=0.8)
+            legend += [(line, "episode end (env re-spawned)")] if j == 0 else []
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("scaled reward term (per s)")
+        if title:
+            ax.set_title(visible(title), fontsize=9)
+        if legend:
+            ax.legend(*zip(*legend, strict=True), fontsize=7, ncol=2)
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+    save_figure(fig, path, fmt)
     plt.close(fig)
 
 
@@ -233,12 +239,14 @@ def plot_title(spec_path: str, ckpt_path: str, backend: str) -> str:
 
 
 def record(ckpt_path: str, backend: str, spec_path: str, seconds: float = 5.0, num_envs: int = 1,
-           device: str = "cpu", seed: int = 0, commands: dict | None = None, spawn_level: int = 0):
+           device: str = "cpu", seed: int = 0, commands: dict | None = None, spawn_level: int = 0,
+           allow_spec_change: bool = False):
     """Build the env, reset it and roll the checkpoint out for ``seconds``; returns ``(env, Rollout)``."""
     if seconds <= 0:
         raise RMAError(f"--seconds {seconds}: must be > 0")
     gl.choose()  # MuJoCo reads MUJOCO_GL when the backend first imports it
-    env, policy, _ = prepare(ckpt_path, backend, spec_path, num_envs, device, seed, commands, spawn_level)
+    env, policy, _ = prepare(ckpt_path, backend, spec_path, num_envs, device, seed, commands, spawn_level,
+                             allow_spec_change)
     env.reset()
     steps = max(1, int(round(seconds / env.dt)))
     return env, rollout(env, policy, steps, shown=min(num_envs, MAX_TILES))
@@ -251,20 +259,25 @@ def frame_every(dt: float, fps: float = _FPS_MAX) -> int:
 
 def play(ckpt_path: str, backend: str, spec_path: str, out: str, plot: str | None = None, seconds: float = 5.0,
          num_envs: int = 1, device: str = "cpu", seed: int = 0, commands: dict | None = None,
-         spawn_level: int = 0, width: int = 480, height: int = 360, fps: float = _FPS_MAX) -> dict:
+         spawn_level: int = 0, width: int = 480, height: int = 360, fps: float = _FPS_MAX,
+         allow_spec_change: bool = False) -> dict:
     """Render ``seconds`` of the policy to ``out`` (.gif/.mp4) and optionally plot env 0's reward terms."""
-    if os.path.splitext(out)[1].lower() not in (".gif", ".mp4"):
-        raise RMAError(f"--out {out}: must end in .gif or .mp4")
-    if width < 16 or height < 16:
-        raise RMAError(f"--width/--height {width}x{height}: must be at least 16x16")
+    if os.path.splitext(out)[1].lower() not in (".gif", ".mp4") or os.path.isdir(out):
+        raise RMAError(f"--out {out}: must be a file name ending in .gif or .mp4")
+    plot_format = check_image_out(plot, "--plot") if plot else None  # before the rollout, not after it
+    if plot and os.path.realpath(plot) == os.path.realpath(out):
+        raise RMAError(f"--plot {plot}: the same file as --out; give the plot its own name")
+    if not (16 <= width <= _MAX_PIXELS and 16 <= height <= _MAX_PIXELS):
+        raise RMAError(f"--width/--height {width}x{height}: each must be in [16, {_MAX_PIXELS}]")
     if fps <= 0:
         raise RMAError(f"--fps {fps}: must be > 0")
-    env, run = record(ckpt_path, backend, spec_path, seconds, num_envs, device, seed, commands, spawn_level)
+    env, run = record(ckpt_path, backend, spec_path, seconds, num_envs, device, seed, commands, spawn_level,
+                      allow_spec_change)
     every = frame_every(env.dt, fps)
     frames = render(env.spec, run, width, height, every)
     write_video(out, frames, fps=1.0 / (env.dt * every))
     if plot:
-        plot_terms(plot, run, plot_title(spec_path, ckpt_path, backend))
+        plot_terms(plot, run, plot_title(spec_path, ckpt_path, backend), plot_format)
     steps = run.terms.shape[0]
     print(f"rma: wrote {out} ({len(frames)} frames, {steps * env.dt:.1f} s)" + (f" and {plot}" if plot else ""))
     return {"frames": len(frames), "steps": steps, "falls": int(run.dones.sum())}

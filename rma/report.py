@@ -14,7 +14,11 @@ scripts, no external resources) with:
 5. the spec text and its compiled terms table (``rewardspec compile``'s summary);
 6. the resolved config and the commit of the code that made the page.
 
-Every text from a file (spec, config, paths, names) is HTML-escaped: it is data.
+Every value the page did not compute (spec, config, paths, names, every field of an eval JSON) is
+HTML-escaped: it is data.  Bidi controls and other control characters in it are shown as
+``<U+202E>``, so no name can reverse the text around it; plots draw user text without mathtext
+(``$`` is a dollar sign).  An ``--eval-json`` is checked against the fields the page reads
+(:func:`check_eval_result`), with a one-line error.
 """
 
 from __future__ import annotations
@@ -30,7 +34,9 @@ import tempfile
 
 import numpy as np
 
+from rma.curve import visible
 from rma.errors import RMAError
+from rma.rundir import atomic_write
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -62,7 +68,8 @@ img { max-width: 100%; border: 1px solid #d5dae3; }
 
 
 def _esc(text) -> str:
-    return html.escape(str(text), quote=True)
+    """``text`` as HTML text: escaped, with control and bidi characters shown (:func:`rma.curve.visible`)."""
+    return html.escape(visible(text), quote=True)
 
 
 def _data_uri(data: bytes, mime: str) -> str:
@@ -128,29 +135,39 @@ def plot_breakdown(run, title: str) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rma.curve import term_colors
+    from rma.curve import PLAIN_TEXT, term_colors
 
+    with matplotlib.rc_context(PLAIN_TEXT):
+        return _breakdown(plt, term_colors, run, title)
+
+
+def _breakdown(plt, term_colors, run, title: str) -> bytes:
     terms = run.terms
     t = np.arange(terms.shape[0]) * run.dt
     finite = np.isfinite(terms)
     clean = np.where(finite, terms, 0.0)
     fig, ax = plt.subplots(figsize=(10, 5.4))
     colors = term_colors(len(run.term_names))
+    legend = []  # (artist, label) given to ax.legend explicitly: matplotlib would hide labels starting with '_'
     if terms.shape[0]:
-        ax.stackplot(t, np.clip(clean, 0, None).T, colors=colors, labels=run.term_names, alpha=0.85, lw=0)
+        polys = ax.stackplot(t, np.clip(clean, 0, None).T, colors=colors, labels=run.term_names, alpha=0.85, lw=0)
         ax.stackplot(t, np.clip(clean, None, 0).T, colors=colors, alpha=0.85, lw=0)
-        ax.plot(t, clean.sum(1), color="k", lw=1.2, label="total")
+        legend += list(zip(polys, run.term_names, strict=True))
+        legend += [(ax.plot(t, clean.sum(1), color="k", lw=1.2, label="total")[0], "total")]
     bad = np.nonzero(~finite.all(1))[0]
     for j, step in enumerate(bad):
         which = ", ".join(n for n, ok in zip(run.term_names, finite[step], strict=True) if not ok)
-        ax.axvline(t[step], color="red", lw=1.5, label=f"non-finite term ({which})" if j == 0 else None)
+        line = ax.axvline(t[step], color="red", lw=1.5)
+        legend += [(line, f"non-finite term ({which})")] if j == 0 else []
     for j, end in enumerate(t[run.dones]):
-        ax.axvline(end, color="k", ls="--", lw=0.8, label="episode end (env re-spawned)" if j == 0 else None)
+        line = ax.axvline(end, color="k", ls="--", lw=0.8)
+        legend += [(line, "episode end (env re-spawned)")] if j == 0 else []
     ax.axhline(0, color="k", lw=0.5)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("scaled reward term (per s), stacked")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.14))
+    ax.set_title(visible(title), fontsize=9)
+    if legend:
+        ax.legend(*zip(*legend, strict=True), fontsize=7, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.14))
     ax.grid(alpha=0.3)
     fig.tight_layout()
     data = _png(fig)
@@ -171,9 +188,45 @@ def bar_rows(result: dict, terrain: str) -> list[dict]:
 
 
 def _num(v) -> str:
+    """A value as escaped table text: floats with 4 significant digits, None and NaN as '-'."""
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "-"
-    return f"{v:.4g}" if isinstance(v, float) else str(v)
+    return _esc(f"{v:.4g}" if isinstance(v, float) else v)
+
+
+_NUMBER_FIELDS = ("seconds", "fall_rate", "survival", "episode_length_frac", "forward_speed", "tracking_error",
+                  "max_terrain_level", "mean_terrain_level", "total_climb_height", "episode_reward")
+_COUNT_FIELDS = ("num_envs", "iteration", "episodes", "falls", "time_outs", "nonfinite_ends", "running")
+
+
+def check_eval_result(result, path: str) -> dict:
+    """``result`` (an ``rma eval --json`` file's content) if every field the page reads has its type; else a
+    one-line :class:`RMAError` naming the field."""
+    def fail(field: str, what: str, value) -> None:
+        raise RMAError(f"--eval-json {path}: {field} must be {what}, got {type(value).__name__}")
+
+    def is_number(v, whole=False) -> bool:
+        return not isinstance(v, bool) and isinstance(v, int if whole else (int, float))
+
+    if not isinstance(result, dict) or "reward_terms" not in result:
+        raise RMAError(f"--eval-json {path}: not an rma eval result (no reward_terms)")
+    if result.get("kind", "teacher") not in ("teacher", "student"):
+        fail("kind", "'teacher' or 'student'", result["kind"])
+    for field in ("backend", "spec", "checkpoint"):
+        if not isinstance(result.get(field, ""), str):
+            fail(field, "a string", result[field])
+    for field in _NUMBER_FIELDS + _COUNT_FIELDS:
+        value = result.get(field)
+        if value is not None and not is_number(value, whole=field in _COUNT_FIELDS):
+            fail(field, "an integer" if field in _COUNT_FIELDS else "a number or null", value)
+    if result.get("reward_terms_over", "ended") not in ("ended", "running"):
+        fail("reward_terms_over", "'ended' or 'running'", result["reward_terms_over"])
+    for field, whole in (("reward_terms", False), ("falls_by_axis", True), ("falls_by_termination", True)):
+        table = result.get(field, {})
+        if not isinstance(table, dict) or not all(
+                isinstance(k, str) and (is_number(v, whole) or (v is None and not whole)) for k, v in table.items()):
+            fail(field, f"a mapping of names to {'counts' if whole else 'numbers'}", table)
+    return result
 
 
 def _bound(op: str, value) -> str:
@@ -221,9 +274,7 @@ def _eval_result(eval_json, ckpt, backend, spec_path, envs, seconds, device) -> 
             raise RMAError(f"--eval-json {eval_json}: {exc.strerror}") from None
         except ValueError as exc:
             raise RMAError(f"--eval-json {eval_json}: not JSON ({exc})") from None
-        if not isinstance(result, dict) or "reward_terms" not in result:
-            raise RMAError(f"--eval-json {eval_json}: not an rma eval result (no reward_terms)")
-        return result
+        return check_eval_result(result, eval_json)
     from rma.evaluate import evaluate
 
     return evaluate(ckpt, backend, spec_path, envs, seconds, device)
@@ -233,8 +284,8 @@ def write_report(run_dir: str, out: str, checkpoint: str | None = None, backend:
                  spec: str | None = None, eval_envs: int = 32, eval_seconds: float = 10.0,
                  play_seconds: float = 4.0, eval_json: str | None = None, device: str = "") -> dict:
     """Write the run page to ``out``; returns what it measured (``eval``, ``shares``, ``bar``)."""
-    if not out.lower().endswith((".html", ".htm")):
-        raise RMAError(f"--out {out}: must end in .html")
+    if not out.lower().endswith((".html", ".htm")) or os.path.isdir(out):
+        raise RMAError(f"--out {out}: must end in .html (a file name, not a directory)")
     if eval_envs < 1 or eval_seconds <= 0 or play_seconds <= 0:
         raise RMAError("--eval-envs must be >= 1 and --eval-seconds/--play-seconds > 0")
     config = load_run(run_dir)
@@ -302,10 +353,5 @@ def write_report(run_dir: str, out: str, checkpoint: str | None = None, backend:
             "<link rel=\"icon\" href=\"data:,\">"
             f"<title>rma report: {_esc(os.path.basename(os.path.normpath(run_dir)))}</title>"
             f"<style>{_CSS}</style></head><body>\n" + "\n".join(parts) + "\n</body></html>\n")
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    try:
-        with open(out, "w", encoding="utf-8") as fh:
-            fh.write(page)
-    except OSError as exc:
-        raise RMAError(f"--out {out}: {exc.strerror}") from None
+    atomic_write(out, lambda fh: fh.write(page.encode("utf-8")))  # all or nothing, never through a symlink
     return {"eval": result, "shares": shares, "bar": bar}

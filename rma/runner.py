@@ -26,6 +26,7 @@ import time
 
 import torch
 
+from rewardspec.state import NUM_JOINTS
 from rma import checkpoint
 from rma.config import TrainConfig, to_dict
 from rma.distributed import Dist, broadcast_module
@@ -133,7 +134,7 @@ class Loop:
             return
         payload = {"kind": self.kind, "iteration": self.iteration, "total_steps": self.total_steps,
                    "config": to_dict(self.cfg), "obs_dim": self.env.obs_dim, "factor_dim": self.env.factor_dim,
-                   "num_actions": 12, "commands": self.env.command_names, "spec_name": self.env.spec.name,
+                   "num_actions": NUM_JOINTS, "commands": self.env.command_names, "spec_name": self.env.spec.name,
                    "obs_layout": [list(entry) for entry in self.env.obs_layout],
                    "rng": checkpoint.rng_state(), "env_rng": self.env.rng_state(),
                    "spawn_level": self.env.spawn_levels().cpu() if self.env.curriculum else None, **self.payload()}
@@ -170,11 +171,11 @@ class TeacherRunner(Loop):
     def __init__(self, cfg: TrainConfig, env: RMAEnv, dist: Dist, logger: RunLogger, t_start: float):
         super().__init__(cfg, env, dist, logger, t_start)
         dev = self.device
-        self.model = ActorCritic(env.obs_dim, env.factor_dim, 12, cfg.model).to(dev)
+        self.model = ActorCritic(env.obs_dim, env.factor_dim, NUM_JOINTS, cfg.model).to(dev)
         broadcast_module(self.model, dist)
         self.obs_norm = RunningNormalizer(env.obs_dim, clip=cfg.env.clip_obs).to(dev)
         self.factor_norm = RunningNormalizer(env.factor_dim, clip=cfg.env.clip_obs).to(dev)
-        self.ppo = PPO(self.model, cfg.ppo, env.num_envs, env.obs_dim, env.factor_dim, 12, dev)
+        self.ppo = PPO(self.model, cfg.ppo, env.num_envs, env.obs_dim, env.factor_dim, NUM_JOINTS, dev)
         self.steps_per_env = cfg.ppo.num_steps_per_env
         self.obs: torch.Tensor | None = None
         self.factors: torch.Tensor | None = None
@@ -274,5 +275,4 @@ class TeacherRunner(Loop):
         t2 = time.perf_counter()
         metrics["collection_steps_per_s"] = env.num_envs * self.steps_per_env / max(t1 - t0, 1e-9)
         metrics["update_s"] = t2 - t1
-        metrics["nonfinite_resets"] = int(getattr(env.backend, "num_nonfinite_resets", 0))
         return metrics

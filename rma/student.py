@@ -88,5 +88,4 @@ class StudentRunner(Loop):
         metrics = env.stats.read(env.dt, env.tracks, running=env.running_episodes())
         metrics["latent_mse"] = float(loss_sum) / self.steps_per_env
         metrics["mean_reward"] = float(reward_sum) / (env.num_envs * self.steps_per_env)
-        metrics["nonfinite_resets"] = int(getattr(env.backend, "num_nonfinite_resets", 0))
         return metrics

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 
 import torch
@@ -23,6 +24,7 @@ from rma.config import (
     from_dict,
     set_torch_threads,
     to_dict,
+    validate,
 )
 from rma.distributed import init, rank_device, shutdown
 from rma.errors import RMAError
@@ -44,14 +46,22 @@ def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> Train
         path = os.path.join(resume, "config.json")
         if not os.path.isfile(path):
             raise RMAError(f"--resume {resume}: no config.json (not an rma run directory)")
-        with open(path) as fh:
-            cfg = from_dict(json.load(fh))
+        try:
+            with rundir.open_nofollow(path, "r") as fh:
+                data = json.load(fh)
+        except (ValueError, UnicodeDecodeError) as exc:  # truncated, binary, or not JSON at all
+            raise RMAError(f"--resume {resume}: config.json is not valid JSON ({str(exc)[:80]})") from None
+        if not isinstance(data, dict):
+            raise RMAError(f"--resume {resume}: config.json holds a {type(data).__name__}, not a config mapping")
+        cfg = from_dict(data)
         cfg.run_dir = resume
     else:
         cfg = TrainConfig()
     for key in _FLAGS:
         if flags.get(key) is not None:
             setattr(cfg, key, flags[key])
+    if flags.get("run_dir") and resume and os.path.normpath(flags["run_dir"]) != os.path.normpath(resume):
+        raise RMAError(f"--run-dir {flags['run_dir']}: --resume {resume} fixes the run dir; give one of them")
     if flags.get("run_dir") and not resume:
         cfg.run_dir = flags["run_dir"]
     apply_overrides(cfg, overrides)
@@ -75,6 +85,7 @@ def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> Train
     cfg.num_envs = cfg.num_envs or default_num_envs(cfg.backend, cfg.device)
     if cfg.num_envs < 1:
         raise RMAError(f"--num-envs {cfg.num_envs}: must be >= 1")
+    validate(cfg)  # sizes, counts and rates against rewardspec.limits.BOUNDS, before anything is built
     if not cfg.run_dir:
         stem = os.path.splitext(os.path.basename(cfg.spec))[0] or "run"
         cfg.run_dir = os.path.join("runs", f"{stem}-{cfg.phase}-{time.strftime('%Y%m%d-%H%M%S')}")
@@ -82,12 +93,22 @@ def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> Train
 
 
 def claim_run_dir(cfg: TrainConfig, resume: str) -> rundir.RunDirLock:
-    """Lock ``cfg.run_dir`` for this trainer, then check it holds (resume) or not (fresh) a run; clean stale tmps."""
+    """Lock ``cfg.run_dir`` for this trainer, then check it holds (resume) or not (fresh) a run; clean stale tmps.
+
+    A fresh run refuses a folder holding files no run writes before touching it; a run that stopped
+    before its first checkpoint is started again in place (with a note on stderr).
+    """
+    if not resume:
+        rundir.check_not_foreign(cfg.run_dir)
     lock = rundir.lock(cfg.run_dir)
     try:
+        rundir.refuse_links(cfg.run_dir)
         if not resume and os.path.isfile(os.path.join(cfg.run_dir, "config.json")):
-            raise RMAError(f"--run-dir {cfg.run_dir}: already holds a run; continue it with --resume "
-                           f"{cfg.run_dir} or choose another directory")
+            if os.path.lexists(os.path.join(cfg.run_dir, "checkpoints", "latest.pt")):
+                raise RMAError(f"--run-dir {cfg.run_dir}: already holds a run; continue it with --resume "
+                               f"{cfg.run_dir} or choose another directory")
+            print(f"rma: note: run dir {cfg.run_dir} holds a run that stopped before its first checkpoint; "
+                  f"starting it again in place", file=sys.stderr, flush=True)
         rundir.remove_stale_tmp(cfg.run_dir, os.path.join(cfg.run_dir, "checkpoints"))
     except BaseException:
         lock.release()
@@ -111,6 +132,20 @@ def _claim_on_main(cfg: TrainConfig, resume: str, dist, device: str) -> rundir.R
     if error:
         raise error
     return lock
+
+
+def _check_spec_hash(cfg: TrainConfig, spec, flags: dict, ckpt, resume: str, teacher, start: int) -> None:
+    """Record the spec's hash in ``cfg``; a resumed run's or a teacher's other spec is refused (one line) unless
+    ``--allow-spec-change``, which is recorded in ``cfg.spec_changes`` (and said on stderr)."""
+    spec_sha256 = checkpoint.spec_hash(spec)
+    for held, flag, path in ((ckpt, "--resume", resume), (teacher, "--teacher", cfg.teacher)):
+        if held is not None and checkpoint.check_spec(held, spec_sha256, path, f"--spec {cfg.spec}",
+                                                      bool(flags.get("allow_spec_change"))):
+            cfg.spec_changes += f"{held['config']['spec_sha256'][:12]}->{spec_sha256[:12]} at iteration {start} " \
+                                f"({flag}); "
+            print(f"rma: note: {flag} {path}: trained on another spec; going on with {cfg.spec} "
+                  f"(--allow-spec-change, recorded in config.json)", file=sys.stderr, flush=True)
+    cfg.spec_sha256 = spec_sha256
 
 
 def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = False) -> dict:
@@ -141,6 +176,7 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
             if warm["kind"] != "teacher":
                 raise RMAError(f"--init-from {cfg.init_from}: holds a {warm['kind']} checkpoint, not a teacher")
             cfg.model = from_dict(warm["config"]).model  # the source's networks, so its weights fit
+        _check_spec_hash(cfg, spec, flags, ckpt, resume, None if ckpt else teacher, start)
         seed = cfg.seed + 10007 * dist.rank + start  # each rank (and each resumed segment) its own stream
         torch.manual_seed(seed)
         history = cfg.env.history_len if cfg.phase == "student" else 0  # the teacher never reads a history
@@ -155,6 +191,7 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
             from rma.student import StudentRunner
 
             runner = StudentRunner(cfg, env, dist, logger, t_start, teacher, cfg.teacher)
+        checkpoint.check_size(runner.payload(), os.path.join(cfg.run_dir, "checkpoints", "latest.pt"))  # not after
         if warm is not None:
             check_compatible(warm, env, f"--init-from {cfg.init_from}")
             runner.warm_start(warm)

@@ -1,9 +1,10 @@
 """The carried gait fields and ``foot_vel`` on every backend, against hand references.
 
 ``episode_time``, ``foot_air_time``, ``foot_first_contact``, ``last_dof_vel``: one
-rule (``_common.advance_gait``), checked on a hand-written contact sequence in
-numpy, torch and JAX, then on each backend: a robot dropped onto the ground
-(free-fall flight length, touchdown step, the step after), and across resets.
+rule, carried by the task layer (``rewardspec.task.gait``), checked on a hand-written
+contact sequence in numpy, torch and JAX, then through the task layer on each
+backend: a robot dropped onto the ground (free-fall flight length, touchdown step,
+the step after), and across an episode's end.
 ``foot_vel``: against MuJoCo's own foot velocity, and against the finite
 difference of the feet's world positions over one physics step of each backend.
 """
@@ -19,10 +20,13 @@ import torch
 import rewardspec
 from rewardspec import state as schema
 from rewardspec.backends import _common as C
-from rewardspec.backends import make, to_torch
+from rewardspec.backends import to_torch
 from rewardspec.dsl import load_text
 from rewardspec.robot import a1, kinematics
 from rewardspec.spec import Control, Terrain
+from rewardspec.task import gait as G
+from rma.build import make_env
+from rma.config import EnvConfig
 
 STAND = {"FL_hip": 0.1, "RL_hip": 0.1, "FR_hip": -0.1, "RR_hip": -0.1, "FL_thigh": 0.8, "RL_thigh": 1.0,
          "FR_thigh": 0.8, "RR_thigh": 1.0, "FL_calf": -1.5, "RL_calf": -1.5, "FR_calf": -1.5, "RR_calf": -1.5}
@@ -46,15 +50,18 @@ def spec():
 
 
 @pytest.fixture(scope="module", params=["torch_mujoco", "pybullet", "mjx"])
-def backend(request, spec):
-    b = make(request.param, spec, N, seed=0)
-    yield b
-    if hasattr(b, "close"):
-        b.close()
+def env(request, spec):
+    """The task layer (step by step) over each backend: what carries the gait fields."""
+    e = make_env(request.param, spec, rewardspec.compile(spec, "torch"), N, 0, "cpu", EnvConfig(), fused=False)
+    yield e
+    if hasattr(e.backend, "close"):
+        e.backend.close()
 
 
 def np_state(b) -> dict:
-    return {k: to_torch(v).numpy().copy() for k, v in b.state().items()}
+    """A backend's or an env's state as numpy copies."""
+    st = b.state() if callable(b.state) else b.state
+    return {k: to_torch(v).numpy().copy() for k, v in st.items()}
 
 
 def hand_gait(contacts: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -77,48 +84,27 @@ def hand_gait(contacts: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_advance_gait_is_the_hand_rule_in_every_array_module():
-    assert C.Gait._fields == schema.GAIT_FIELDS and set(schema.GAIT_FIELDS) <= set(schema.FIELDS)
+    assert ("episode_time", *G.Gait._fields) == schema.GAIT_FIELDS and set(schema.GAIT_FIELDS) <= set(schema.FIELDS)
+    assert not set(schema.GAIT_FIELDS) & set(schema.ENGINE_FIELDS)  # the task layer's, not the backends'
     dt = 0.02
     contacts = np.array([  # (T, 4 feet): in contact, lift-off, a 3-step flight, a 1-step flight, the reset's air
         [1, 0, 0, 0], [0, 0, 0, 1], [0, 1, 0, 1], [0, 1, 1, 0], [1, 0, 0, 0], [1, 1, 0, 1], [0, 1, 1, 1],
-    ], np.float32)  # fmt: skip
+    ], np.float32)[:, None]  # fmt: skip
     air, first = hand_gait(contacts, dt)
-    assert first.sum() == 7 and air[2, 1] == pytest.approx(3 * dt) and air[4, 0] == pytest.approx(4 * dt)
-    dof_vel = np.random.default_rng(0).normal(size=(len(contacts), 12)).astype(np.float32)
+    assert first.sum() == 7 and air[2, 0, 1] == pytest.approx(3 * dt) and air[4, 0, 0] == pytest.approx(4 * dt)
+    dof_vel = np.random.default_rng(0).normal(size=(len(contacts), 1, 12)).astype(np.float32)
     for xp, conv in ((np, np.asarray), (torch, torch.from_numpy), (jnp, jnp.asarray)):
-        gait = C.gait_reset(xp, conv(dof_vel), None)
+        gait = G.gait_reset(xp, conv(dof_vel[0]))
         for k in range(len(contacts)):
-            gait = C.advance_gait(xp, gait, conv(contacts[k]), conv(dof_vel[k]), dt)
-            got = [np.asarray(g) for g in gait]
-            assert all(g.dtype == np.float32 for g in got), xp.__name__
-            np.testing.assert_allclose(got[0], (k + 1) * dt, rtol=1e-6)
-            np.testing.assert_allclose(got[1], air[k], rtol=1e-6, err_msg=f"{xp.__name__} step {k + 1}")
-            np.testing.assert_array_equal(got[2], first[k])
-            np.testing.assert_array_equal(got[3], dof_vel[k])
-
-
-def test_the_steps_foot_contact_is_the_reported_one_at_the_threshold():
-    """What a backend's step advances the gait on (_common.foot_contact) equals the state's foot_contact bit for bit,
-    even for feet placed within 1e-7 m of the contact threshold (numpy float32, as torch_mujoco computes both)."""
-    from rewardspec import terrain as terrain_geometry
-
-    pit = Terrain("pit_stairs")
-    rng = np.random.default_rng(2)
-    n = 4000
-    quat = rng.normal(size=(n, 4))
-    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-    dof, pos = rng.uniform(-1, 1, (n, 12)), np.c_[rng.uniform(-3, 3, (n, 2)), np.zeros(n)]
-    feet = kinematics.to_world(np, pos, quat, kinematics.foot_positions_local(np, dof))[:, 0]  # FR feet
-    above = feet[:, 2] - terrain_geometry.height_at(np, feet[:, 0], feet[:, 1], pit)
-    pos[:, 2] = a1.FOOT_RADIUS + a1.CONTACT_TOL - above + rng.normal(size=n) * 1e-7  # FR feet at the threshold
-    pos, quat, dof = pos.astype(np.float32), quat.astype(np.float32), dof.astype(np.float32)
-    z = np.zeros((n, 12), np.float32)
-    reported = C.canonical_state(
-        np, pit, base_pos=pos, base_quat=quat, base_lin_vel=pos, base_ang_vel=pos, dof_pos=dof, dof_vel=z,
-        default_dof_pos=z, torques=z, actions=z, last_actions=z, gait=C.gait_reset(np, z, n),
-    )["foot_contact"]  # fmt: skip
-    assert 0.3 < reported[:, 0].mean() < 0.7  # the FR feet straddle the threshold
-    np.testing.assert_array_equal(C.foot_contact(np, pit, pos, quat, dof), reported)
+            gait = G.advance_gait(xp, gait, conv(contacts[k]), conv(dof_vel[k]), dt)
+            got = {n: np.asarray(v) for n, v in G.gait_fields(gait, conv(np.full(1, k + 1.0, np.float32)), dt).items()}
+            assert all(g.dtype == np.float32 for g in got.values()), xp.__name__
+            np.testing.assert_allclose(got["episode_time"], (k + 1) * dt, rtol=1e-6)
+            np.testing.assert_allclose(got["foot_air_time"], air[k], rtol=1e-6, err_msg=f"{xp.__name__} step {k + 1}")
+            np.testing.assert_array_equal(got["foot_first_contact"], first[k])
+            np.testing.assert_array_equal(got["last_dof_vel"], dof_vel[k])
+        gait = G.restart_gait(xp, gait, conv(np.array([True])))
+        assert all(not np.asarray(g).any() for g in gait)
 
 
 # ---------------------------------------------------------------------------- foot_vel, MuJoCo's reference
@@ -139,7 +125,7 @@ def test_foot_vel_is_mujocos_foot_geom_velocity():
     ours = C.canonical_state(
         np, Terrain(), base_pos=pos, base_quat=quat, base_lin_vel=C.world_to_body(np, quat, lin),
         base_ang_vel=ang_body, dof_pos=dof, dof_vel=dof_vel, default_dof_pos=z12, torques=z12, actions=z12,
-        last_actions=z12, gait=C.gait_reset(np, z12, n),
+        last_actions=z12,
     )["foot_vel"]  # fmt: skip
     assert ours.shape == (n, 4, 3)
     res = np.zeros(6)
@@ -155,22 +141,23 @@ def test_foot_vel_is_mujocos_foot_geom_velocity():
 # ---------------------------------------------------------------------------- every backend
 
 
-def test_dropped_feet_count_their_flight_and_touch_down_once(backend, spec):
+def test_dropped_feet_count_their_flight_and_touch_down_once(env, spec):
     """Feet ~4 cm up, PD holding the stance: air time grows by dt per step, the touchdown step holds the flight
     (the free-fall time of the lowest feet) with first contact 1, the next step 0; the feet_air_time reward sees it."""
     dt = spec.control.dt
     q0 = a1.default_dof_pos(spec.init)
     reward = rewardspec.compile(spec, "torch")
-    backend.reset()
-    backend.set_root_state(np.tile([0.0, 0.0, a1.standing_height(spec.init) + DROP], (N, 1)),
-                           np.tile([1.0, 0.0, 0.0, 0.0], (N, 1)), np.zeros((N, 3)), np.zeros((N, 3)))  # fmt: skip
-    backend.set_dof_state(np.tile(q0, (N, 1)), np.zeros((N, 12)))
-    gap = np_state(backend)["foot_height"] - a1.FOOT_RADIUS - a1.CONTACT_TOL  # (N, 4) fall before contact
+    env.reset()
+    env.backend.set_root_state(np.tile([0.0, 0.0, a1.standing_height(spec.init) + DROP], (N, 1)),
+                               np.tile([1.0, 0.0, 0.0, 0.0], (N, 1)), np.zeros((N, 3)), np.zeros((N, 3)))  # fmt: skip
+    env.backend.set_dof_state(np.tile(q0, (N, 1)), np.zeros((N, 12)))
+    env.driver.adopt_backend_state()
+    gap = np_state(env)["foot_height"] - a1.FOOT_RADIUS - a1.CONTACT_TOL  # (N, 4) fall before contact
     steps = 70
     trace = {k: [] for k in ("foot_contact", "foot_air_time", "foot_first_contact", "episode_time")}
     for _ in range(steps):
-        backend.step(np.zeros((N, 12), np.float32))
-        st = np_state(backend)
+        assert not env.step(torch.zeros(N, 12)).dones.any()
+        st = np_state(env)
         for k in trace:
             trace[k].append(st[k])
         _, terms = reward.reward({k: torch.from_numpy(v) for k, v in st.items()}, {})
@@ -195,12 +182,13 @@ def test_dropped_feet_count_their_flight_and_touch_down_once(backend, spec):
     np.testing.assert_allclose(flight.min(axis=1), free_fall, atol=1.5 * dt)
 
 
-def test_foot_vel_is_the_finite_difference_of_foot_positions(backend, spec):
+def test_foot_vel_is_the_finite_difference_of_foot_positions(env, spec):
     """Random flying states, one physics step with the PD holding the pose: (p1 - p0) / dt == foot_vel after the step.
 
     Every engine here integrates semi-implicitly (positions advance with the new velocities), so the backward
     difference matches the end-of-step velocity to O(dt * v^2 / r), measured ~4e-3 m/s; leaving out J(q) qd
     errs by ~0.6 m/s, the trunk's rotation by about as much."""
+    backend = env.backend  # foot_vel is an engine field: the backend alone
     rng = np.random.default_rng(4)
     q0 = a1.default_dof_pos(spec.init)
     quat = rng.normal(size=(N, 4))
@@ -223,32 +211,36 @@ def test_foot_vel_is_the_finite_difference_of_foot_positions(backend, spec):
     np.testing.assert_allclose(after["foot_vel"], finite_difference, atol=1e-2)
 
 
-def test_episode_time_and_last_dof_vel_across_resets(backend, spec):
-    """episode_time grows by dt per step and restarts at 0 on a reset (of that env only); last_dof_vel is the
-    previous step's dof_vel; setting a state leaves the carried fields alone."""
+def test_episode_time_and_last_dof_vel_across_an_episode_end(env, spec):
+    """episode_time grows by dt per step and restarts at 0 when that env's episode ends (here: it explodes);
+    last_dof_vel is the previous step's dof_vel; setting a state leaves the carried fields alone."""
     dt = spec.control.dt
     rng = np.random.default_rng(5)
-    backend.reset()
-    prev = np_state(backend)
+    env.reset()
+    prev = np_state(env)
     for name in schema.GAIT_FIELDS:
         assert (prev[name] == 0).all(), name
     for k in range(1, 4):
-        backend.step(rng.uniform(-1, 1, (N, 12)).astype(np.float32))
-        st = np_state(backend)
+        env.step(torch.as_tensor(rng.uniform(-1, 1, (N, 12)), dtype=torch.float32))
+        st = np_state(env)
         np.testing.assert_allclose(st["episode_time"], k * dt, rtol=1e-6)
         np.testing.assert_array_equal(st["last_dof_vel"], prev["dof_vel"])
         assert not np.array_equal(st["dof_vel"], prev["dof_vel"])
         prev = st
-    backend.set_dof_state(np.zeros((N, 12)), np.ones((N, 12)))
-    carried = np_state(backend)
+    vel = np.zeros((N, 12))
+    vel[0] = 5e3  # env 0 explodes in the next step: its episode ends
+    env.backend.set_dof_state(prev["dof_pos"], vel)
+    env.driver.adopt_backend_state()
+    carried = np_state(env)
     for name in schema.GAIT_FIELDS:
         np.testing.assert_array_equal(carried[name], prev[name], err_msg=name)
-    backend.reset(env_ids=[0])
-    st = np_state(backend)
+    assert env.step(torch.zeros(N, 12)).dones.tolist() == [True, False]
+    st = np_state(env)
     for name in schema.GAIT_FIELDS:
         assert (st[name][0] == 0).all(), name
-        np.testing.assert_array_equal(st[name][1], prev[name][1], err_msg=name)
-    backend.step(np.zeros((N, 12), np.float32))
-    np.testing.assert_allclose(np_state(backend)["episode_time"], [dt, 4 * dt], rtol=1e-6)
-    if backend.name == "mjx":  # one executable per (num_envs, spec) whatever the env ids
-        assert backend.jit_step._cache_size() == 1 and backend._jit_apply_reset._cache_size() == 1
+    np.testing.assert_allclose(st["episode_time"], [0.0, 4 * dt], rtol=1e-6)
+    np.testing.assert_array_equal(st["last_dof_vel"][1], 0.0)  # env 1 started this step at the set velocity 0
+    env.step(torch.zeros(N, 12))
+    np.testing.assert_allclose(np_state(env)["episode_time"], [dt, 5 * dt], rtol=1e-6)
+    if env.backend.name == "mjx":  # one executable per (num_envs, spec) whatever the env ids
+        assert env.backend.jit_step._cache_size() == 1 and env.backend._jit_apply_reset._cache_size() == 1

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -89,8 +87,8 @@ def mj_policy_step(b, m, d, env: int, actions):
 
 def test_state_has_exactly_the_schema_fields_float32_batch_first(backend):
     s = backend.state()
-    assert set(s) == set(schema.FIELDS)
-    for name, field in schema.FIELDS.items():
+    assert set(s) == set(schema.ENGINE_FIELDS)
+    for name, field in schema.ENGINE_FIELDS.items():
         assert isinstance(s[name], jax.Array), name
         assert s[name].shape == (N, *field.shape), name
         assert s[name].dtype == jnp.float32, name
@@ -280,8 +278,8 @@ def test_reset_by_mask_only_touches_masked_envs(backend):
     for a, b in zip(jax.tree_util.tree_leaves(after), jax.tree_util.tree_leaves(before), strict=True):
         np.testing.assert_array_equal(a[keep], b[keep])
     assert not np.allclose(after.env_factors[fresh], before.env_factors[fresh])
-    assert (after.actions[fresh] == 0).all() and (after.step_count[fresh] == 0).all()
-    assert (after.step_count[keep] == 3).all()
+    assert (after.actions[fresh] == 0).all() and (after.last_actions[fresh] == 0).all()
+    assert (after.actions[keep] != 0).all()
     z = after.data.qpos[fresh, 2]
     np.testing.assert_allclose(z, a1.standing_height(backend.spec.init), atol=1e-6)
     with pytest.raises(BackendError, match="env_ids must lie in"):
@@ -297,56 +295,28 @@ def test_reset_by_mask_only_touches_masked_envs(backend):
         assert fn._cache_size() == 1
 
 
-def test_nonfinite_state_is_reset_and_counted(backend):
+def test_nonfinite_state_is_reported_not_reset(backend):
     backend.reset()
-    count = backend.num_nonfinite_resets
     st = backend.env_state
     qvel = st.data.qvel.at[2, 0].set(jnp.nan)
     backend.env_state = st._replace(data=st.data.replace(qvel=qvel))
-    backend.step(np.zeros((N, 12), np.float32))
-    assert backend.num_nonfinite_resets == count + 1
-    assert int(backend.env_state.nonfinite[2]) >= 1 and int(backend.env_state.step_count[2]) == 0
-    dt = backend.spec.control.dt  # the re-spawned env starts a new episode
-    np.testing.assert_allclose(np.asarray(backend.state()["episode_time"]), [dt, dt, 0.0, dt], rtol=1e-6)
+    assert np.asarray(backend.step(np.zeros((N, 12), np.float32))).tolist() == [False, False, True, False]
+    backend.reset([2])  # the task layer's part
     assert all(np.isfinite(np.asarray(v)).all() for v in backend.state().values())
     # an exploding (finite but huge) velocity counts too
     backend.set_dof_state(np.asarray(backend.state()["dof_pos"]), np.full((N, 12), 5e3))
-    backend.step(np.zeros((N, 12), np.float32))
-    assert backend.num_nonfinite_resets == count + 1 + N
+    assert np.asarray(backend.step(np.zeros((N, 12), np.float32))).all()
+    backend.reset()
 
 
 def test_nan_actions_never_reach_the_physics(backend):
     backend.reset()
-    count = backend.num_nonfinite_resets
     a = np.zeros((N, 12), np.float32)
     a[1, 3], a[2, :] = np.nan, np.inf
-    backend.step(a)
+    assert not np.asarray(backend.step(a)).any()
     s = np_state(backend)
-    assert backend.num_nonfinite_resets == count
     assert all(np.isfinite(v).all() for v in s.values())
     np.testing.assert_array_equal(s["actions"][1:3], 0.0)
-
-
-def test_random_pushes_set_the_trunk_xy_velocity_on_schedule(backend):
-    """push_interval_s = 2 policy steps: the step that starts at step_count 2 is kicked, step_count 1 is not."""
-    from rewardspec.backends.mjx.core import MjxCore
-
-    rand = dataclasses.replace(RANDOM, push_interval_s=2 * backend.spec.control.dt, push_vel=1.0)
-    spec = dataclasses.replace(backend.spec, randomization=rand)
-    core = MjxCore(spec, backend.mj_model, backend.core.mx, backend.layout)
-    assert core.push_every == 2
-    push_step = jax.jit(jax.vmap(core.step_one))  # the physics step alone (no auto-reset branch to compile)
-    backend.reset()
-    a = jax.device_put(jnp.zeros((N, 12), jnp.float32), backend.device)  # committed, like the backend's inputs
-    st = backend.env_state
-    for count in (1, 2):
-        st = st._replace(step_count=jax.device_put(jnp.full((N,), count, jnp.int32), backend.device))
-        pushed, plain = push_step(st, a), backend.jit_step(st, a)
-        dv = np.abs(np.asarray(pushed.data.qvel) - np.asarray(plain.data.qvel)).max()
-        assert (dv == 0.0) if count == 1 else (dv > 1e-2), (count, dv)
-    v0 = np.asarray(st.data.qvel[:, :2])
-    vxy = np.asarray(pushed.data.qvel[:, :2])  # after the kicked step: U(+-1) plus 0.02 s of dynamics
-    assert np.abs(vxy).max() < 1.0 + 0.3 and not np.allclose(vxy, v0, atol=1e-2)
 
 
 # ---------------------------------------------------------------------------- hand-over, pure API, errors
@@ -369,8 +339,8 @@ def test_functional_core_is_pure_and_matches_the_stateful_backend(backend):
     a = jax.device_put(jnp.full((N, 12), 0.1, jnp.float32), backend.device)
     _, step_fn, observe_fn = backend.functional()
     assert observe_fn == backend.core.observe
-    pure = backend.jit_step(start, a)  # the same compiled function the backend uses
-    assert backend.jit_step._cache_size() == 1
+    pure, exploded = backend.jit_step(start, a)  # the same compiled function the backend uses
+    assert backend.jit_step._cache_size() == 1 and not np.asarray(exploded).any()
     backend.step(np.full((N, 12), 0.1, np.float32))
     np.testing.assert_array_equal(np.asarray(pure.data.qpos), np.asarray(backend.env_state.data.qpos))
     np.testing.assert_array_equal(np.asarray(start.actions), 0.0)  # the input state is untouched
@@ -378,7 +348,7 @@ def test_functional_core_is_pure_and_matches_the_stateful_backend(backend):
     one = jax.jit(jax.vmap(backend.core.observe_one))(pure)
     backend.env_state = pure
     batch = backend.state()  # the backend's compiled observe_fn
-    for name in schema.FIELDS:
+    for name in schema.ENGINE_FIELDS:
         np.testing.assert_allclose(np.asarray(one[name]), np.asarray(batch[name]), atol=1e-6, err_msg=name)
     assert callable(step_fn)
 
@@ -396,7 +366,8 @@ def test_jax_reset_draws_fresh_envs_in_jit(backend):
     np.testing.assert_array_equal(np.asarray(new.data.qpos)[[1, 3]], np.asarray(st.data.qpos)[[1, 3]])
     assert not np.allclose(np.asarray(new.env_factors)[[0, 2]], np.asarray(st.env_factors)[[0, 2]])
     assert not np.array_equal(np.asarray(new.rng)[[0, 2]], np.asarray(st.rng)[[0, 2]])
-    for fresh, old in zip(new.gait, st.gait, strict=True):  # carried fields cleared where masked, kept elsewhere
+    for fresh, old in zip((new.actions, new.last_actions, new.torques), (st.actions, st.last_actions, st.torques),
+                          strict=True):  # carried fields cleared where masked, kept elsewhere
         assert not np.asarray(fresh)[[0, 2]].any()
         np.testing.assert_array_equal(np.asarray(fresh)[[1, 3]], np.asarray(old)[[1, 3]])
     # the stateful reset with sampler="jax" (the GPU default) runs the same in-jit draws by mask

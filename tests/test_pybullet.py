@@ -332,14 +332,14 @@ def test_reset_of_some_envs_leaves_the_others(plain):
     assert not torch.equal(after["dof_vel"][1], before["dof_vel"][1])
 
 
-def test_exploding_env_is_reset_and_counted(plain):
+def test_exploding_env_is_reported_then_reset_by_the_caller(plain):
     plain.reset()
-    n0 = plain.num_nonfinite_resets
     s = random_states(np.random.default_rng(4), plain.num_envs)
     s["qd"][2] = 5e3
     set_states(plain, s)
-    plain.step(torch.zeros(plain.num_envs, 12))
-    assert plain.num_nonfinite_resets == n0 + 1
+    exploded = plain.step(torch.zeros(plain.num_envs, 12))
+    assert exploded.nonzero().flatten().tolist() == [2]
+    plain.reset(exploded.nonzero().flatten())
     st = plain.state()
     assert all(torch.isfinite(v).all() for v in st.values())
     assert st["dof_vel"][2].abs().max() < 1e3
@@ -353,8 +353,8 @@ def test_many_steps_keep_the_schema(randomized):
         if t % 10 == 9:
             randomized.reset(torch.tensor([t % randomized.num_envs]))
         st = randomized.state()
-        assert set(st) == set(schema.FIELDS)
-        for name, f in schema.FIELDS.items():
+        assert set(st) == set(schema.ENGINE_FIELDS)
+        for name, f in schema.ENGINE_FIELDS.items():
             assert st[name].shape == (randomized.num_envs, *f.shape), name
             assert st[name].dtype == torch.float32, name
             assert torch.isfinite(st[name]).all(), name

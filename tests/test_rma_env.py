@@ -113,6 +113,12 @@ def test_curriculum_promotes_and_demotes(tmp_path):
                             torch.tensor([False, True, False, False]), torch.zeros(4, task.num_uniforms))
     # promoted, demoted (fell), unchanged (timed out), unchanged (still running)
     assert spawn.tolist() == [4, 2, 3, 3]
+    # the one rule clips: a fall on ring 0 stays there; solving the top (10 - 2 = 8) draws a random ring
+    ts = ts._replace(episode_max_level=torch.tensor([0.0, 10.0, 3.0, 3.0]))
+    u = torch.full((4, task.num_uniforms), 0.5)
+    spawn = task.next_spawn(torch, ts, torch.tensor([0.0, 8.0, 3.0, 3.0]), torch.ones(4, dtype=torch.bool),
+                            torch.tensor([True, False, False, False]), u)
+    assert spawn.tolist() == [0, 4, 3, 3]  # floor(0.5 * (8 + 1)) = 4
     env = make_env("torch_mujoco", spec, compiled, 4, 0, "cpu", EnvConfig())
     env.write_spawn(torch.tensor([4, 2, 3, 3]))
     assert env.spawn_levels().tolist() == [4, 2, 3, 3]  # the env hands them to the backend and back

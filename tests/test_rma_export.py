@@ -205,7 +205,7 @@ def test_bad_inputs_are_one_line_errors(runs, exported, tmp_path, capsys):
     flip_bit(runs["student"], str(tmp_path / "flipped.pt"))
     err = one_line_error(capsys, ["export", str(tmp_path / "flipped.pt"), "--format", "onnx", "--out",
                                   str(tmp_path / "c")])
-    assert "CRC" in err and not os.path.exists(tmp_path / "c")
+    assert ("CRC" in err or "SHA-256" in err) and not os.path.exists(tmp_path / "c")  # zip CRC or tensors_sha256
 
 
 def test_force_overwrites_an_earlier_export(runs, tmp_path, capsys):

@@ -11,7 +11,8 @@ from rewardspec import limits
 from rewardspec.backends import _common as C
 from rewardspec.robot import a1
 from rewardspec.spec import Control, Init, Randomization, Terrain
-from rewardspec.state import ENV_FACTOR_NAMES, FIELDS, LEG_NAMES
+from rewardspec.state import ENGINE_FIELDS as FIELDS
+from rewardspec.state import ENV_FACTOR_NAMES, LEG_NAMES
 
 PIT = Terrain("pit_stairs", max_init_level=4)
 RAND = Randomization(
@@ -94,7 +95,7 @@ def test_init_states_on_the_pit_put_the_feet_on_their_ring_with_random_yaw():
     st = C.canonical_state(
         np, PIT, base_pos=nominal.pos.astype(np.float32), base_quat=nominal.quat.astype(np.float32),
         base_lin_vel=z3, base_ang_vel=z3, dof_pos=nominal.dof_pos.astype(np.float32), dof_vel=z12,
-        default_dof_pos=z12, torques=z12, actions=z12, last_actions=z12, gait=C.gait_reset(np, z12, 500),
+        default_dof_pos=z12, torques=z12, actions=z12, last_actions=z12,
     )  # fmt: skip
     assert not st["undesired_contacts"].any()  # knees and calves clear of the next riser
     np.testing.assert_array_equal(T.level_at(np, s.pos[:, 0], s.pos[:, 1], PIT), levels)  # the trunk too
@@ -149,22 +150,15 @@ def test_quaternion_helpers_match_mujoco():
     np.testing.assert_allclose(C.yaw_quat(np, np.array([np.pi])), [[0.0, 0.0, 0.0, 1.0]], atol=1e-12)
 
 
-def test_curriculum_promotes_demotes_and_clips():
-    spawn = np.array([0, 3, 3, 3, 10, 0, 5])
-    reached = np.array([2, 5, 3, 3, 10, 0, 6])
-    fell = np.array([False, False, True, False, False, True, True])
-    new = C.curriculum_update(np, spawn, reached, fell, Terrain("pit_stairs"))
-    np.testing.assert_array_equal(new, [1, 4, 2, 3, 10, 0, 5])
-    t = C.curriculum_update(torch, *(torch.from_numpy(x) for x in (spawn, reached, fell)), Terrain("pit_stairs"))
-    np.testing.assert_array_equal(t.numpy(), new)
+def test_exploded_detection_in_numpy_and_jax():
+    import jax.numpy as jnp
 
-
-def test_nonfinite_detection():
     qpos, qvel = np.zeros((4, 19)), np.zeros((4, 18))
     qpos[1, 3] = np.nan
     qvel[2, 5] = 2e3
     qvel[3, 0] = np.inf
-    np.testing.assert_array_equal(C.nonfinite_envs(qpos, qvel), [False, True, True, True])
+    np.testing.assert_array_equal(C.exploded(np, qpos, qvel), [False, True, True, True])
+    np.testing.assert_array_equal(np.asarray(C.exploded(jnp, jnp.asarray(qpos), jnp.asarray(qvel))), [0, 1, 1, 1])
 
 
 def _state(xp, conv, pos, quat, dof):
@@ -173,7 +167,7 @@ def _state(xp, conv, pos, quat, dof):
     return C.canonical_state(
         xp, PIT, base_pos=conv(pos), base_quat=conv(quat), base_lin_vel=conv(np.ones((n, 3), np.float32)),
         base_ang_vel=conv(np.ones((n, 3), np.float32)), dof_pos=conv(dof), dof_vel=conv(z), default_dof_pos=conv(z),
-        torques=conv(z), actions=conv(z), last_actions=conv(z), gait=C.Gait(*(conv(g) for g in C.gait_reset(np, z, n))),
+        torques=conv(z), actions=conv(z), last_actions=conv(z),
     )  # fmt: skip
 
 

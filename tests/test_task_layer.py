@@ -7,10 +7,11 @@ import pytest
 import torch
 import yaml
 
+from rewardspec.state import GAIT_FIELDS
 from rma.build import load_spec, make_env
 from rma.config import EnvConfig, ModelConfig
 from rma.env import RMAEnv, make_task
-from rma.fused import jax_policy_params, jax_uniform_source, policy_forward
+from rma.fused import jax_policy_params, policy_forward
 from rma.models import ActorCritic
 from rma.normalizer import RunningNormalizer
 from tests.test_rma_env import STAND
@@ -22,6 +23,26 @@ def _spec(tmp_path, name="stand", **changes):
     path = tmp_path / f"{name}.yaml"
     path.write_text(yaml.safe_dump({**STAND, **changes}, sort_keys=False))
     return load_spec(str(path))
+
+
+def jax_uniform_source(seed, num_envs: int, num_uniforms: int, device, acting: bool = False):
+    """The fused driver's per-step uniform draws as a torch callable, for its step-by-step twin.
+
+    ``seed`` an int (as the driver's) or a JAX key to continue from; ``acting``: the key chain of
+    :meth:`FusedDriver.rollout`, which also splits off the action noise.
+    """
+    import jax
+
+    state = {"key": jax.random.PRNGKey(seed) if isinstance(seed, int) else seed}
+
+    def draw() -> torch.Tensor:
+        if acting:
+            state["key"], _ = jax.random.split(state["key"])
+        state["key"], sub = jax.random.split(state["key"])
+        u = jax.random.uniform(sub, (num_envs, num_uniforms), jax.numpy.float32)
+        return torch.from_dlpack(u).to(device).clone()
+
+    return draw
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +74,10 @@ def test_fused_step_equals_stepwise_on_mjx_cpu(twins):
         for name in ("obs", "factors", "rewards"):
             _close(getattr(f, name), getattr(s, name), f"step {t} {name}")
         assert torch.equal(f.dones, s.dones) and torch.equal(f.time_outs, s.time_outs), f"step {t}"
+        assert torch.equal(f.valid, s.valid), f"step {t}"
+        fs, ss = fused.state, stepwise.state  # the gait memory is the task's, carried alike on both paths
+        for name in GAIT_FIELDS:
+            _close(fs[name], ss[name], f"step {t} {name}")
         ended += int(s.dones.sum())
     assert ended >= N  # the comparison covered resets
     assert fused.stats.fall_causes_read() == stepwise.stats.fall_causes_read()
@@ -183,3 +208,91 @@ def test_eval_refuses_a_checkpoint_trained_on_another_observation_layout(tmp_pat
     with pytest.raises(RMAError, match=r"^other.pt: trained on the observation layout \(projected_gravity\[3\]") as e:
         check_compatible({**ckpt, "obs_layout": layout}, env, "other.pt")
     assert "\n" not in str(e.value)
+
+
+BACKENDS = ("torch_mujoco", "pybullet", "mjx")
+
+
+def _world_vel(env):
+    from rewardspec.robot.kinematics import quat_rotate
+
+    st = env.state
+    return quat_rotate(torch, st["base_quat"], st["base_lin_vel"])
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_spec_with_pushes_changes_the_base_velocity_on_every_backend(tmp_path, backend):
+    """Pushes are the task layer's (one rule, drawn from the step's uniforms): every push_interval_s of an
+    episode the trunk's world xy velocity is set to U(+-push_vel) before the physics, on every backend."""
+    pushed, plain = (_spec(tmp_path, name=f"push{v}", randomization={"push_interval_s": 0.04, "push_vel": v})
+                     for v in (1.0, 0.0))
+    envs = [make_env(backend, spec, compiled, 2, 0, "cpu", EnvConfig(), fused=False) for spec, compiled in (pushed,
+                                                                                                            plain)]
+    assert envs[0].task.push_steps == 2.0 and envs[1].task.push_steps == 0.0
+    assert envs[0].task.num_uniforms == envs[1].task.num_uniforms + 2  # the push's own draws, only when it pushes
+    for env in envs:
+        k = env.task.num_uniforms
+        env.driver.uniform = lambda k=k: torch.full((2, k), 0.9)  # kick = (2 * 0.9 - 1) * push_vel = 0.8 m/s
+        env.reset()
+    for t in range(3):  # the step that starts at episode length 2 is pushed; the first two are not
+        v = [_world_vel(env)[:, :2] for env in envs if env.step(torch.zeros(2, 12)) is not None]
+        if t < 2:
+            _close(v[0], v[1], f"step {t}: no push yet")
+        else:
+            assert (v[1].abs() < 0.2).all(), v[1]  # standing still
+            assert ((v[0] - 0.8).abs() < 0.3).all(), v[0]  # kicked to 0.8 m/s, then 0.02 s of friction
+    for env in envs:
+        if hasattr(env.backend, "close"):
+            env.backend.close()
+
+
+def _explode(env, which: int) -> None:
+    """Env ``which`` gets a runaway joint velocity (5000 rad/s, above _common.EXPLODE_QVEL after a step)."""
+    n = env.num_envs
+    vel = torch.zeros(n, 12)
+    vel[which] = 5e3
+    env.backend.set_dof_state(env.state["dof_pos"], vel)
+
+
+def _check_exploded_step(env, step, which: int) -> None:
+    n = env.num_envs
+    others = [i for i in range(n) if i != which]
+    assert step.dones.nonzero().flatten().tolist() == [which]
+    assert not step.time_outs.any() and step.valid[others].all() and not step.valid[which]
+    assert step.rewards[which] == 0.0 and torch.isfinite(step.obs).all()  # no bootstrap: done, not a time-out
+    assert env.episode_length[which] == 0 and (env.episode_length[others] > 0).all()  # re-spawned
+    assert all(torch.isfinite(v).all() for v in env.state.values())
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_an_exploded_env_ends_its_episode_without_bootstrap_and_is_counted_once(tmp_path, backend):
+    spec, compiled = _spec(tmp_path)
+    env = make_env(backend, spec, compiled, 3, 0, "cpu", EnvConfig(), fused=False)
+    env.reset()
+    env.step(torch.zeros(3, 12))
+    env.stats.reset()
+    env.read_nonfinite()
+    _explode(env, 1)
+    _check_exploded_step(env, env.step(torch.full((3, 12), float("nan"))), 1)  # NaN actions alone do not explode
+    for _ in range(2):
+        env.step(torch.zeros(3, 12))
+    m = env.stats.read(env.dt, True)
+    assert (m["episodes"], m["nonfinite_ends"], m["falls"], m["time_outs"]) == (1, 1, 0, 0)
+    counts = env.read_nonfinite()
+    assert counts["nonfinite_total"] == 1 and counts["by_name"] == {"physics/exploded": 1}  # no term blamed
+    if hasattr(env.backend, "close"):
+        env.backend.close()
+
+
+def test_an_exploded_env_ends_its_episode_on_the_fused_path(twins):
+    fused, _ = twins
+    fused.reset()
+    fused.step(torch.zeros(N, 12))
+    fused.stats.reset()
+    fused.read_nonfinite()
+    _explode(fused, 2)
+    fused.driver.adopt_backend_state()
+    _check_exploded_step(fused, fused.step(torch.zeros(N, 12)), 2)
+    m = fused.stats.read(fused.dt, True)
+    assert (m["episodes"], m["nonfinite_ends"], m["falls"]) == (1, 1, 0)
+    assert fused.read_nonfinite()["by_name"] == {"physics/exploded": 1}

@@ -10,7 +10,8 @@ from rewardspec.backends import BackendError, make
 from rewardspec.backends import _common as C
 from rewardspec.robot import a1
 from rewardspec.spec import Control, Init, Randomization, Spec, Terrain
-from rewardspec.state import FIELDS, NUM_ENV_FACTORS
+from rewardspec.state import ENGINE_FIELDS as FIELDS
+from rewardspec.state import NUM_ENV_FACTORS
 
 RAND = Randomization(
     friction=(0.5, 1.25), payload=(-0.5, 2.0), com_offset=(-0.03, 0.03),
@@ -49,8 +50,8 @@ def test_surface_and_schema(env):
     assert env.name == "torch_mujoco" and env.num_envs == 8 and env.device == torch.device("cpu")
     _check_schema(env.state(), 8)
     assert env.env_factors.shape == (8, NUM_ENV_FACTORS) and env.env_factors.dtype == torch.float32
-    assert env.qpos().shape == (8, 19) and env.env_origins.shape == (8, 3)
-    assert env.spawn_level.shape == (8,) and env.num_nonfinite_resets == 0
+    assert env.qpos().shape == (8, 19)
+    assert env.spawn_level.shape == (8,)
 
 
 def test_many_random_steps_and_resets_never_give_nan(env):
@@ -235,33 +236,30 @@ def test_geometric_foot_contact_agrees_with_mujoco_contact_forces(quad):
     assert agree / total > 0.95
 
 
-def test_exploding_and_nonfinite_envs_are_reset_and_counted(quad):
+def test_exploding_and_nonfinite_envs_are_reported_not_reset(quad):
+    """A backend is a physics engine: step says which envs exploded; ending them is the task layer's."""
     quad.reset()
-    start = quad.num_nonfinite_resets
     vel = np.zeros((4, 12))
     vel[1] = 5e3  # explodes
     quad.set_dof_state(np.tile(a1.default_dof_pos(quad.spec.init), (4, 1)), vel)
     quad._qvel[3, 0] = np.nan  # a NaN from the engine
-    quad.step(torch.zeros(4, 12))
-    assert quad.num_nonfinite_resets == start + 2
+    exploded = quad.step(torch.zeros(4, 12))
+    assert exploded.dtype == torch.bool and exploded.tolist() == [False, True, False, True]
+    assert not torch.isfinite(quad.state()["base_lin_vel"][3]).all()  # left as it is
+    quad.reset(exploded.nonzero().flatten())
     st = quad.state()
     _check_schema(st, 4)
     assert st["dof_vel"].abs().max() < 100
-    dt = quad.spec.control.dt  # the reset envs start a new episode, their carried fields cleared
-    np.testing.assert_allclose(st["episode_time"].numpy(), [dt, 0.0, dt, 0.0])
-    assert not st["last_dof_vel"][1].any()  # not the 5e3 rad/s it started the step with
+    assert not quad.step(torch.zeros(4, 12)).any()
 
 
-def test_pushes_kick_the_trunk_sideways():
-    rand = Randomization(push_interval_s=0.04, push_vel=1.0)  # every 2 policy steps
-    env = make("torch_mujoco", make_spec(Terrain(), rand, Init(joints=QUADRUPED)), 4, seed=0)
-    env.step(torch.zeros(4, 12))
-    calm = np.abs(env.qpos()[:, :2]).max()
-    for _ in range(3):
-        env.step(torch.zeros(4, 12))
-    st = env.state()
-    assert np.abs(env.qpos()[:, :2]).max() > calm + 1e-3 and torch.isfinite(st["base_lin_vel"]).all()
-    env.close()
+def test_set_base_xy_velocity_is_the_push_of_the_task_layer(quad):
+    quad.reset()
+    before = quad.qpos()
+    quad.set_base_xy_velocity(np.array([[0.5, -0.25]]), env_ids=[2])
+    np.testing.assert_allclose(quad._qvel[2, 0:2], [0.5, -0.25])
+    np.testing.assert_array_equal(quad._qvel[[0, 1, 3], 0:2], 0.0)
+    np.testing.assert_array_equal(quad.qpos(), before)
 
 
 def test_bad_input_is_a_one_line_backend_error(env):

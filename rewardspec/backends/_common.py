@@ -1,4 +1,4 @@
-"""Helpers shared by the backends: PD law, env factors, initial states, curriculum, derived state fields.
+"""Helpers shared by the backends: PD law, env factors, initial states, derived state fields.
 
 Array functions take an array module ``xp`` (numpy, torch or jax.numpy), so
 every backend computes the PD torques and every derived field of the state
@@ -15,10 +15,8 @@ Contacts are geometric, identical in every engine (documented in the schema):
   its radius + ``CONTACT_TOL`` of the terrain under that point.
 
 The gait fields (``episode_time``, ``foot_air_time``, ``foot_first_contact``,
-``last_dof_vel``) are the only schema fields with a memory: each backend stores
-a :class:`Gait`, sets it to :func:`gait_reset` in ``reset`` and advances it once
-per policy step with :func:`advance_gait`, after the physics, on the new
-:func:`foot_contact`.
+``last_dof_vel``), the only schema fields with a memory, are not the backends':
+the task layer carries them (:mod:`rewardspec.task.gait`).
 """
 
 from __future__ import annotations
@@ -33,7 +31,6 @@ from rewardspec.robot import a1
 from rewardspec.robot.kinematics import (
     const,
     cross,
-    foot_positions_local,
     foot_velocities_local,
     leg_points_local,
     quat_rotate,
@@ -42,7 +39,7 @@ from rewardspec.robot.kinematics import (
     to_world,
 )
 from rewardspec.robot.spawn import STANCE_BAND, spawn_pose
-from rewardspec.state import ENV_FACTOR_NAMES, JOINT_NAMES, NUM_ENV_FACTORS, NUM_JOINTS, NUM_LEGS
+from rewardspec.state import ENV_FACTOR_NAMES, JOINT_NAMES, NUM_ENV_FACTORS
 
 FRICTION = ENV_FACTOR_NAMES.index("friction")
 PAYLOAD = ENV_FACTOR_NAMES.index("payload")
@@ -52,7 +49,7 @@ KP_FACTOR = ENV_FACTOR_NAMES.index("kp_factor")
 KD_FACTOR = ENV_FACTOR_NAMES.index("kd_factor")
 
 EXPLODE_QVEL = 1e3
-"""|qvel| above this (or any non-finite qpos/qvel) resets the env and counts a non-finite reset."""
+"""|qvel| above this (or any non-finite qpos/qvel): the env exploded (``step`` says so; the task layer ends it)."""
 
 __all__ = [
     "COM",
@@ -63,14 +60,9 @@ __all__ = [
     "MOTOR_STRENGTH",
     "PAYLOAD",
     "STANCE_BAND",
-    "Gait",
     "InitState",
-    "advance_gait",
     "canonical_state",
-    "curriculum_update",
-    "foot_contact",
-    "gait_reset",
-    "nonfinite_envs",
+    "exploded",
     "pd_gains",
     "clip_actions",
     "pd_targets",
@@ -238,87 +230,17 @@ def sample_init_state(rng: np.random.Generator, init, terrain, spawn_level) -> I
     return InitState(pos, quat, vel[:, :3], vel[:, 3:], dof, np.zeros_like(dof))
 
 
-# --------------------------------------------------------------------------- curriculum, faults
+# --------------------------------------------------------------------------- faults
 
 
-def curriculum_update(xp, spawn_level, reached_level, fell, terrain):
-    """legged_gym-style ring update at the end of an episode.
+def exploded(xp, qpos, qvel, limit: float = EXPLODE_QVEL):
+    """Bool ``(N,)`` (numpy or jax.numpy): envs whose ``qpos``/``qvel`` are non-finite or ``|qvel| > limit``.
 
-    Promote (``+1``) when the episode reached ``>= spawn + 2``; demote (``-1``)
-    when it fell (``fell`` true) without reaching ``spawn + 1``; clip to
-    ``[0, num_levels]``.  Arrays of one shape; returns the new spawn levels.
+    What every backend's ``step`` returns; the task layer ends those episodes (an invalid sample, no bootstrap).
     """
-    top = terrain_geometry.num_levels(terrain)
-    up = reached_level >= spawn_level + 2
-    down = fell & (reached_level < spawn_level + 1)
-    new = xp.where(up, spawn_level + 1, xp.where(down, spawn_level - 1, spawn_level))
-    return xp.clip(new, 0, top)
-
-
-def nonfinite_envs(qpos: np.ndarray, qvel: np.ndarray, limit: float = EXPLODE_QVEL) -> np.ndarray:
-    """Boolean ``(N,)``: envs whose ``qpos``/``qvel`` are non-finite or ``|qvel| > limit``."""
-    with np.errstate(invalid="ignore"):
-        ok = (np.abs(qvel) <= limit).all(axis=1) & np.isfinite(qpos).all(axis=1)  # NaN fails both tests
-    return ~ok
-
-
-# --------------------------------------------------------------------------- gait memory
-
-
-class Gait(NamedTuple):
-    """The carried schema fields, batched ``(N, ...)`` float32 arrays of one ``xp``; names are the schema's."""
-
-    episode_time: object  # (N,) seconds since the env's last reset
-    foot_air_time: object  # (N, 4) seconds since the foot's last contact (or the reset); the flight on touchdown
-    foot_first_contact: object  # (N, 4) 1.0 on the step a foot touches down
-    last_dof_vel: object  # (N, 12) joint velocities at the start of this policy step
-
-
-def gait_reset(xp, like, n: int | None = None) -> Gait:
-    """The gait of fresh envs: every field 0, with the dtype (and device) of ``like``.
-
-    ``n`` envs (batched), or one env (``n=None``, as MJX's per-env reset builds it).
-    ``last_dof_vel`` is 0, as legged_gym resets it; the spec's spawns are at rest,
-    so this is also the reset state's ``dof_vel``.
-    """
-    lead = () if n is None else (n,)
-
-    def zeros(*shape):
-        if xp.__name__ == "torch":
-            return xp.zeros(lead + shape, dtype=like.dtype, device=like.device)
-        return xp.zeros(lead + shape, dtype=like.dtype)
-
-    return Gait(zeros(), zeros(NUM_LEGS), zeros(NUM_LEGS), zeros(NUM_JOINTS))
-
-
-def advance_gait(xp, prev: Gait, foot_contact, dof_vel, dt: float) -> Gait:
-    """The gait after one policy step of ``dt`` seconds (``control.dt``), any batch shape.
-
-    ``foot_contact`` ``(..., 4)`` (0/1) is the contact after this step's physics;
-    ``dof_vel`` ``(..., 12)`` the joint velocities at its start (the previous
-    step's).  A foot was in the air on the previous step when its air time is
-    positive and it did not just touch down; the reset counts as a contact (as
-    in legged_gym, whose air time starts at 0).  Then, per foot:
-
-    * in the air now: ``air = (previous air time if it was in the air, else 0) + dt``;
-    * touching down (in contact now, in the air before): ``first_contact = 1`` and
-      ``air`` = that same sum, the length of the flight just ended;
-    * staying in contact: ``air = 0``, ``first_contact = 0``.
-
-    The flight is counted from the last step the foot was seen in contact, as
-    legged_gym's ``feet_air_time`` is (it adds ``dt`` before reading it at first
-    contact): a foot seen in the air for ``k`` steps lands with ``(k + 1) * dt``.
-    """
-    was_in_air = (prev.foot_air_time > 0.0) & (prev.foot_first_contact < 0.5)
-    zero = prev.foot_air_time * 0.0
-    flight = xp.where(was_in_air, prev.foot_air_time, zero) + dt  # time since the last contact sample
-    touching = foot_contact > 0.5
-    return Gait(
-        episode_time=prev.episode_time + dt,
-        foot_air_time=xp.where(touching & ~was_in_air, zero, flight),
-        foot_first_contact=xp.where(touching & was_in_air, zero + 1.0, zero),
-        last_dof_vel=dof_vel,
-    )
+    finite = xp.isfinite(qpos).all(axis=-1) & xp.isfinite(qvel).all(axis=-1)
+    fast = (xp.abs(xp.where(xp.isfinite(qvel), qvel, 0.0)) > limit).any(axis=-1)
+    return ~finite | fast
 
 
 # --------------------------------------------------------------------------- derived state
@@ -343,15 +265,6 @@ def _touching(xp, foot_height):
     return xp.where(foot_height - a1.FOOT_RADIUS < a1.CONTACT_TOL, zero + 1.0, zero)
 
 
-def foot_contact(xp, terrain, base_pos, base_quat, dof_pos):
-    """The ``foot_contact`` field ``(N, 4)`` alone, what a backend's ``step`` advances the gait on.
-
-    The feet only, but the same operations per foot as :func:`canonical_state`'s (so the same values).
-    """
-    feet = to_world(xp, base_pos, base_quat, foot_positions_local(xp, dof_pos))
-    return _touching(xp, _height_above(xp, feet, terrain))
-
-
 def canonical_state(
     xp,
     terrain,
@@ -366,13 +279,12 @@ def canonical_state(
     torques,
     actions,
     last_actions,
-    gait: Gait,
 ):
-    """Every :data:`rewardspec.state.FIELDS` entry from the raw root/joint state (float32 arrays in, same out).
+    """Every :data:`rewardspec.state.ENGINE_FIELDS` entry from the raw root/joint state (float32 in, same out).
 
     ``base_pos`` is relative to the env origin (the terrain's frame); the
-    velocities are already in the body frame; joint arrays are canonical order;
-    ``gait`` is the backend's carried :class:`Gait`.  ``foot_vel`` is the
+    velocities are already in the body frame; joint arrays are canonical order.
+    (The gait fields are the task layer's.)  ``foot_vel`` is the
     rigid-body velocity of the foot centre ``p`` (trunk frame):
     ``R (v_body + w_body x p + J(q) qd)``, with ``J(q) qd`` from
     :func:`~rewardspec.robot.kinematics.foot_velocities_local`.
@@ -423,7 +335,6 @@ def canonical_state(
         "undesired_contacts": undesired,
         "terrain_level": terrain_geometry.level_at(xp, base_pos[:, 0], base_pos[:, 1], terrain),
         "height_interval": zero + terrain_geometry.height_interval(terrain),
-        **gait._asdict(),
     }
 
 

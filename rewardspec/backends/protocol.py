@@ -6,7 +6,9 @@ additionally uses on a functional one (:class:`FunctionalBackend`, MJX).
 backend's own arrays (torch tensors, or JAX arrays for MJX: hand them over with
 ``rewardspec.backends.to_torch``); ``spawn_level`` is always an int64 numpy array ``(N,)``.
 Actions are clipped to ``+-control.clip_actions`` once, by ``_common.clip_actions`` inside ``step``,
-and ``state()["actions"]`` holds the clipped actions.
+and ``state()["actions"]`` holds the clipped actions.  A backend is a physics engine: ``step`` returns which
+envs exploded and leaves them as they are; episodes, pushes and resets are the task layer's
+(:mod:`rewardspec.task`).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from typing import Any, Protocol, runtime_checkable
 
 @runtime_checkable
 class Backend(Protocol):
-    """A batched A1 simulator filling :data:`rewardspec.state.FIELDS`."""
+    """A batched A1 simulator filling :data:`rewardspec.state.ENGINE_FIELDS` (a physics engine, no episodes)."""
 
     name: str
     num_envs: int
@@ -26,17 +28,23 @@ class Backend(Protocol):
     def reset(self, env_ids=None) -> None:
         """Re-spawn ``env_ids`` (all if None) on their ``spawn_level`` rings: fresh env factors, init state."""
 
-    def step(self, actions) -> None:
-        """``(N, 12)`` actions for one policy step (``control.decimation`` physics steps of the PD law)."""
+    def step(self, actions) -> Any:
+        """``(N, 12)`` actions for one policy step (``control.decimation`` physics steps of the PD law).
+
+        Returns the exploded mask, bool ``(N,)`` (:func:`~rewardspec.backends._common.exploded`: non-finite or
+        runaway state), and does nothing else about it: the task layer ends and re-spawns those envs."""
 
     def state(self) -> dict:
-        """Every schema field, ``(N, *shape)`` float32."""
+        """Every :data:`rewardspec.state.ENGINE_FIELDS` entry, ``(N, *shape)`` float32."""
 
     def set_root_state(self, pos, quat_wxyz, lin_vel_world, ang_vel_world, env_ids=None) -> None:
         """Place trunks (tests, consistency checks)."""
 
     def set_dof_state(self, pos, vel, env_ids=None) -> None:
         """Set joint positions and velocities (tests, consistency checks)."""
+
+    def set_base_xy_velocity(self, vel_xy, env_ids=None) -> None:
+        """Set the trunk's world-frame xy velocity ``(k, 2)`` (the task layer's pushes); all else unchanged."""
 
     @property
     def env_factors(self) -> Any:
@@ -45,10 +53,6 @@ class Backend(Protocol):
     @property
     def spawn_level(self) -> Any:
         """``(N,)`` int64 numpy: the ring each env spawns on at its next reset (assignable)."""
-
-    @property
-    def num_nonfinite_resets(self) -> int:
-        """Envs reset because their physics went non-finite or exploded, since construction."""
 
 
 @runtime_checkable

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import ast
 import math
-import re
 from dataclasses import dataclass, field, replace
 
 from rewardspec import state as schema
@@ -37,6 +36,7 @@ from rewardspec.dsl.ir import (
     depth,
     render,
 )
+from rewardspec.dsl.yamlpos import LONG_NUMBER, MAX_DIGITS
 
 ELEMENTWISE = ("square", "abs", "exp", "log", "sqrt", "tanh", "sin", "cos", "sign")
 BINARY_FNS = ("minimum", "maximum", "mod")  # mod(a, b): float modulo with the sign of b (jnp.mod, torch.remainder)
@@ -50,8 +50,6 @@ VECTOR_KINDS = {3: ("xyz", ("x", "y", "z")), 4: ("leg", schema.LEG_NAMES), 12: (
 """What a vector param of each length lines up with: per axis, per leg, per joint."""
 MAX_EXPR_CHARS = 10_000  # characters of one expression
 MAX_DEPTH = 64  # nesting levels of one expression (a + b + c ... counts one level per operator)
-MAX_DIGITS = 40  # digits of one number literal
-_LONG_NUMBER = re.compile(r"(?<![\w.])\d[\d_]{" + str(MAX_DIGITS) + ",}")
 SELECTORS = shapes.SELECTORS
 
 _OPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**",
@@ -147,7 +145,7 @@ class _Checker:
         for i, ch in enumerate(text):
             if ord(ch) > 127 or (not ch.isprintable() and ch not in "\n\r\t"):
                 self.fail(i, f"{'non-ASCII' if ord(ch) > 127 else 'control'} character {ascii(ch)}")
-        long_number = _LONG_NUMBER.search(text)
+        long_number = LONG_NUMBER.search(text)
         if long_number:
             self.fail(long_number.start(), f"number with more than {MAX_DIGITS} digits")
         flat = text.replace("\n", " ").replace("\r", " ").replace("\t", " ")

@@ -123,8 +123,27 @@ def fit(head: str, code: str, tail: str = "", indent: str = "") -> list[str]:
 REF_FIELD = "base_height"  # a field every backend fills: shapes constant terms to (N,), places vector constants
 
 
+TERMINATION_NEED = "termination:"  # a need "termination:NAME": the function reads terminations.NAME
+
+
+def shared_name(termination: str) -> str:
+    """The local variable holding ``terminations.NAME`` inside a generated function: ``done_NAME``."""
+    return "done_" + name_literal(termination)[1:-1]
+
+
+def shared_terminations(needs: set[str], indent: str = "    ") -> list[str]:
+    """The lines that compute, once, each termination a function reads (``done_NAME = termination_NAME(...)``).
+
+    A ``terminations.NAME`` read by many terms is one value, not an inlined copy per use, so the
+    generated source grows with the spec, not with the product of terms and uses.
+    """
+    names = sorted(n[len(TERMINATION_NEED):] for n in needs if n.startswith(TERMINATION_NEED))
+    return [f"{indent}{shared_name(n)} = termination_{name_literal(n)[1:-1]}(state, commands)" for n in names]
+
+
 class ExprGen:
-    """Turns one typed expression into target code; ``needs`` collects the helpers (HELPERS) it calls."""
+    """Turns one typed expression into target code; ``needs`` collects the helpers (HELPERS) it calls
+    and the terminations it reads (``termination:NAME``, see :func:`shared_terminations`)."""
 
     def __init__(self, target: str):
         if target not in TARGETS:
@@ -158,8 +177,9 @@ class ExprGen:
             return f"state[{name_literal(n.name)}]", _ATOM
         if isinstance(n, CommandRef):
             return f"commands[{name_literal(n.name)}]", _ATOM
-        if isinstance(n, TermRef):
-            return self._gen(n.expr)
+        if isinstance(n, TermRef):  # one shared value per function, computed once (see shared_terminations)
+            self.needs.add(TERMINATION_NEED + n.name)
+            return shared_name(n.name), _ATOM
         if isinstance(n, Index) and len(n.base.t.shape) == 2:  # legs are the rows of a per-leg array
             return f"{self._atom(n.base)}[..., {_positions(n.positions)}, :]", _ATOM
         if isinstance(n, (Swizzle, Index)):  # the last axis
@@ -382,6 +402,7 @@ def term_function(fname: str, term_name: str, node: Node, target: str, boolean: 
     kind = "Termination" if boolean else "Reward"
     lines = [f"def {fname}(state, commands):",
              f'    """{kind} term {name_literal(term_name)[1:-1]}, unscaled, shape (N,)."""',
+             *shared_terminations(needs),
              *comment("    ", describe(term_name, node)),
              *fit("    return ", code, indent="    ")]
     return "\n".join(lines), needs

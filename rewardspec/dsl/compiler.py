@@ -5,9 +5,13 @@ The generated module (``Compiled.source``) has one small function per term
 ``reward``/``terminations``, each one function with every term written out,
 so ``jax.jit`` fuses the whole reward into one XLA computation and torch runs
 it eagerly, batched, on the device of the input tensors, without per-term
-Python calls.  No spec text reaches the source except as checked identifiers
-and finite number literals (see :mod:`rewardspec.dsl.codegen`).  Terms with scale 0 are checked but not computed
-(as in legged_gym); they stay available through ``Compiled.term_functions``.
+Python calls.  A ``terminations.NAME`` that terms read is computed once per
+function (``done_NAME = termination_NAME(...)``), never inlined at each use,
+and the total is summed by a flat loop, so the source and the Python
+compiler's recursion grow with the spec, not with uses x terms.  No spec text
+reaches the source except as checked identifiers and finite number literals
+(see :mod:`rewardspec.dsl.codegen`).  Terms with scale 0 are checked but not
+computed (as in legged_gym); they stay available through ``Compiled.term_functions``.
 ``observe`` and ``metrics`` are generated the same way from the spec's
 ``observations`` and ``metrics`` sections.
 """
@@ -32,6 +36,7 @@ from rewardspec.dsl.codegen import (
     fit,
     float_literal,
     name_literal,
+    shared_terminations,
     term_function,
     term_value,
 )
@@ -216,8 +221,7 @@ def _reward_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str, set[s
     """``reward()``: every non-zero term written out, so one function holds the whole reward."""
     needs: set[str] = set()
     active = [(n, t.scale) for n, t in spec.rewards.items() if t.scale != 0.0]
-    lines = ["def reward(state, commands):", '    """Scaled reward terms (each (N,)) and their sum."""']
-    lines.append("    terms = {")
+    lines = ["    terms = {"]
     for name, scale in active:
         code, prec, used = term_value(ir[name], target, boolean=False)
         needs |= used
@@ -228,10 +232,11 @@ def _reward_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str, set[s
     lines.append("    }")
     off = [n for n, t in spec.rewards.items() if t.scale == 0.0]
     lines += [f"    # {name_literal(n)[1:-1]}: scale 0, not computed" for n in off]
-    if active:
-        lines.append("    total = (")
-        lines += [f'        {"+ " if i else ""}terms[{name_literal(n)}]' for i, (n, _) in enumerate(active)]
-        lines.append("    )")
+    if active:  # a flat loop, in spec order: no expression nested as deep as the number of terms
+        lines.append("    values = iter(terms.values())")
+        lines.append("    total = next(values)")
+        lines.append("    for value in values:")
+        lines.append("        total = total + value")
     else:
         lines.append(f'    total = xp.zeros_like(state["{REF_FIELD}"])')
     if spec.reward_clip_min is not None:
@@ -239,7 +244,9 @@ def _reward_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str, set[s
         clip = f"xp.maximum(total, {c})" if target == "jax" else f"xp.clamp(total, min={c})"
         lines.append(f"    total = {clip}  # reward_clip_min")
     lines.append("    return total, terms")
-    return "\n".join(lines), needs
+    head = ["def reward(state, commands):", '    """Scaled reward terms (each (N,)) and their sum."""',
+            *shared_terminations(needs)]
+    return "\n".join(head + lines), needs
 
 
 def _terminations_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str, set[str]]:
@@ -288,6 +295,7 @@ def _observe_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str, set[
         lines += comment("        ", describe(obs.name, node) + f"  [scale {obs.scale:g}, noise {obs.noise:g}]")
         lines += fit("        ", code, ",", indent="        ")
     lines.append(f"    ], {'axis' if target == 'jax' else 'dim'}=-1)")
+    lines[2:2] = shared_terminations(gen.needs)
     return "\n".join(lines), gen.needs | {"ref"}
 
 
@@ -302,6 +310,7 @@ def _metrics_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str, set[
         lines += comment("        ", describe(name, node))
         lines += fit(f"        {name_literal(name)}: ", code, ",", indent="        ")
     lines.append("    }")
+    lines[2:2] = shared_terminations(needs)
     return "\n".join(lines), needs
 
 

@@ -20,9 +20,31 @@ MAX_CONTEXT = 64
 MAX_MESSAGE = 200
 
 
+def bounded_text(value, depth: int = 0) -> str:
+    """A short text of any YAML value that reads at most a few of its items (never the ``repr`` of all of it)."""
+    if isinstance(value, str):
+        return repr(value[:40] + ("..." if len(value) > 40 else ""))
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10 ** 40:
+        return f"a {value.bit_length()}-bit integer"
+    if isinstance(value, dict):
+        if depth >= 2:
+            return "{...}"
+        parts = [f"{bounded_text(k, depth + 1)}: {bounded_text(v, depth + 1)}" for k, v in list(value.items())[:4]]
+        return "{" + ", ".join(parts) + (", ..." if len(value) > 4 else "") + "}"
+    if isinstance(value, (list, tuple)):
+        if depth >= 2:
+            return "[...]"
+        parts = [bounded_text(v, depth + 1) for v in value[:4]]
+        return "[" + ", ".join(parts) + (", ..." if len(value) > 4 else "") + "]"
+    return repr(value)[:60]
+
+
 def excerpt(text, limit: int = 40) -> str:
-    """``text`` as one printable line of at most ``limit`` characters (control characters escaped, cut with ...)."""
-    text = str(text)
+    """``text`` as one printable line of at most ``limit`` characters (control characters escaped, cut with ...).
+
+    A value that is not a string is shown by :func:`bounded_text`, whatever its size.
+    """
+    text = text if isinstance(text, str) else bounded_text(text)
     out = []
     for ch in text[: limit + 1]:
         out.append(ch if ch.isprintable() else ascii(ch)[1:-1])

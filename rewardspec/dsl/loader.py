@@ -9,8 +9,11 @@ the right file.
 
 Spec files are read with bounds: regular files only (no FIFO, device or
 directory), at most :data:`MAX_SPEC_BYTES` each, UTF-8 text; a parent named by
-``extends`` must be a ``.yaml``/``.yml`` file.  Errors quote at most a short
-excerpt of a file's text.
+``extends`` must be a ``.yaml``/``.yml`` file inside the directory tree of the
+spec that was loaded (its folder and the folders below it), also after
+following symlinks.  Errors quote at most a short excerpt of a file's text,
+and nothing of a file that is not a spec: a top level that is not a mapping,
+or a mapping none of whose keys is a spec section, is reported by its type.
 """
 
 from __future__ import annotations
@@ -73,11 +76,35 @@ def load(path) -> Spec:
 def load_text(text: str, path: str = "<string>") -> Spec:
     """Like :func:`load` for YAML text (``extends`` is resolved relative to ``path``'s folder)."""
     errs = Collector()
-    return build_spec(_tree_from_text(text, path, (), errs), path, errs)
+    return build_spec(_tree_from_text(text, path, (), errs, _root_of(path)), path, errs)
+
+
+def _root_of(path: str) -> str:
+    """The directory tree ``extends`` may read from: the real folder of the spec that was loaded."""
+    return os.path.realpath(os.path.dirname(os.path.abspath(path)))
+
+
+def _inside(root: str, path: str) -> bool:
+    """Whether the real path of ``path`` (symlinks followed) lies in the tree ``root``."""
+    real = os.path.realpath(path)
+    return os.path.commonpath([root, real]) == root
+
+
+def _top_kind(value) -> str:
+    """A file's top level described by its type only (never its content)."""
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return "a number"
+    return f"a list of {len(value)}" if isinstance(value, list) else type(value).__name__
 
 
 def _read(path: str, where: str, context: str) -> str:
     """The text of the spec file ``path``: a regular file of at most MAX_SPEC_BYTES, UTF-8; else a SpecError."""
+    if "\0" in path:
+        raise SpecError(where, context, "the path holds a NUL byte; no file has such a name")
     try:  # O_NONBLOCK: opening a FIFO must not wait for a writer
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
@@ -115,17 +142,26 @@ def _read(path: str, where: str, context: str) -> str:
 
 
 def _load_tree(path: str, chain: tuple[str, ...], where: str = "", context: str = "spec",
-               errs: Collector | None = None) -> PMap:
-    return _tree_from_text(_read(path, where or path, context), path, chain, errs)
+               errs: Collector | None = None, root: str = "") -> PMap:
+    """The merged tree of the spec file ``path``; ``root``: the tree its ``extends`` may read (default: its folder)."""
+    text = _read(path, where or path, context)
+    return _tree_from_text(text, path, chain, errs, root or _root_of(path), parent=bool(chain) or bool(where))
 
 
-def _tree_from_text(text: str, path: str, chain: tuple[str, ...], errs: Collector | None = None) -> PMap:
+def _tree_from_text(text: str, path: str, chain: tuple[str, ...], errs: Collector | None = None, root: str = "",
+                    parent: bool = False) -> PMap:
     """The merged tree of ``text`` and its parents; unknown top-level keys are recorded in ``errs`` and dropped
-    (so that the rest is still checked), or raised when ``errs`` is None."""
-    tree = load_yaml(text, path)
+    (so that the rest is still checked), or raised when ``errs`` is None.  A ``parent`` (a file reached by
+    ``extends``) has the quoted parts of its YAML errors withheld: it may not be a spec at all."""
+    tree = load_yaml(text, path, quote=not parent)
     if tree is None:
         raise SpecError(f"{path}:1:1", "spec", "the file is empty")
-    tree = expect_map(tree, f"{path}:1:1", "spec")
+    if not isinstance(tree, PMap):
+        raise SpecError(f"{path}:1:1", "spec", f"expected a mapping of keys, got {_top_kind(tree)} (so not a spec; "
+                        f"its content is not shown)")
+    if tree and not any(k in SECTIONS for k in tree):
+        raise SpecError(f"{path}:1:1", "spec", f"not a spec: none of its {len(tree)} top-level keys is a spec "
+                        f"section (name, init, rewards, extends, ...)")
     if errs is None:
         check_keys(tree, SECTIONS, "spec")
     else:
@@ -141,14 +177,20 @@ def _tree_from_text(text: str, path: str, chain: tuple[str, ...], errs: Collecto
     if not parent_rel.endswith((".yaml", ".yml")):
         raise SpecError(tree.at("extends"), "extends", f"the parent must be a .yaml or .yml spec file, got "
                         f"'{excerpt(parent_rel)}'")
+    if "\0" in parent_rel:
+        raise SpecError(tree.at("extends"), "extends", "the path holds a NUL byte; no file has such a name")
     parent = os.path.normpath(os.path.join(os.path.dirname(path), parent_rel))
+    root = root or _root_of(path)
+    if not _inside(root, parent):
+        raise SpecError(tree.at("extends"), "extends", f"the parent must lie in the folder of the spec or below "
+                        f"it ({excerpt(root, 60)}); '{excerpt(parent_rel)}' leads outside, directly or by a symlink")
     key = os.path.abspath(parent)
     if key in chain or key == os.path.abspath(path):
         loop = [os.path.basename(p) for p in (*chain, os.path.abspath(path), key)]
         raise SpecError(tree.at("extends"), "extends", f"circular extends: {' -> '.join(loop)}")
     if len(chain) >= MAX_EXTENDS_DEPTH:
         raise SpecError(tree.at("extends"), "extends", f"more than {MAX_EXTENDS_DEPTH} levels of extends")
-    base = _load_tree(parent, (*chain, os.path.abspath(path)), tree.at("extends"), "extends", errs)
+    base = _load_tree(parent, (*chain, os.path.abspath(path)), tree.at("extends"), "extends", errs, root)
     base.pop("name", None)  # a child never inherits its parent's name
     return _merge(base, tree)
 
@@ -175,7 +217,7 @@ def _merge(base: PMap, over: PMap) -> PMap:
 
 
 def _quoted(value) -> str:
-    return f"'{excerpt(value)}'" if isinstance(value, str) else excerpt(repr(value))
+    return f"'{excerpt(value)}'" if isinstance(value, str) else excerpt(value)
 
 
 def _section(tree: PMap, key: str) -> PMap:
@@ -225,9 +267,14 @@ def build_spec(tree: PMap, path: str, errs: Collector | None = None) -> Spec:
         control_bad = control_bad or where_path.startswith("control.")
     episode_s = errs.attempt(lambda: number(tree, "episode_s", "spec", positive=True), 20.0) \
         if "episode_s" in tree else 20.0
+    if limits.over_bound("seconds", episode_s):
+        errs.attempt(lambda: _fail(tree.at("episode_s"), "spec.episode_s", limits.over_bound("seconds", episode_s)))
     clip = None
     if tree.get("reward_clip_min") is not None:
         clip = errs.attempt(lambda: number(tree, "reward_clip_min", "spec"))
+        if clip is not None and limits.magnitude_problem(clip):
+            errs.attempt(lambda: _fail(tree.at("reward_clip_min"), "spec.reward_clip_min",
+                                       limits.magnitude_problem(clip)))
     broken |= {"dt"} if control_bad else set()  # dt = sim_dt * decimation: unknown while control is broken
     broken |= {f"commands.{n}" for n in command_tree if n not in commands}
     base = Scope(params=params, commands=tuple(commands), dt=control.dt, broken=frozenset(broken))
@@ -247,6 +294,12 @@ def build_spec(tree: PMap, path: str, errs: Collector | None = None) -> Spec:
     outer = replace(base, terminations=term_ir)
     observations = errs.attempt(lambda: _observations(tree, outer, errs, notes), ())
     metrics = errs.attempt(lambda: _metrics(tree, outer, errs, notes), {})
+    for obs in observations:  # an observed command is scaled in float32: scale x range within the bound
+        command = commands.get(obs.expr.strip()[len("commands."):]) if obs.expr.strip().startswith("commands.") \
+            else None
+        too_big = command and limits.magnitude_problem(obs.scale * max(abs(v) for v in command.range))
+        if too_big:
+            errs.attempt(lambda o=obs, m=too_big: _fail(o.where, f"observations.{o.name}", f"scale x range: {m}"))
     errs.raise_any()
     return Spec(name=name, robot=robot, control=control, init=init, commands=commands, rewards=rewards,
                 terminations=terms, terrain=terrain, randomization=rand, params=params, source=path,
@@ -369,6 +422,8 @@ def _term(m: PMap, name: str, section: str, base: Scope, terminations, notes: li
     if "expr" not in body:
         errs.attempt(lambda: _fail(m.key_where[name], name, "missing 'expr'"))
     scale = 1.0 if boolean or "scale" not in body else errs.attempt(lambda: number(body, "scale", name), 1.0)
+    if limits.magnitude_problem(scale):
+        errs.attempt(lambda: _fail(body.at("scale"), name, limits.magnitude_problem(scale)))
     term_params, broken = _params(_section_or_empty(body, "params", errs), f"{name}.params", errs) \
         if "params" in body else ({}, set())
     scope = replace(base, params={**base.params, **term_params}, terminations=terminations,
@@ -439,6 +494,9 @@ def _observation(entry, where: str, scope: Scope, seen: dict, notes: list[str]) 
     ctx = f"observations.{name}"
     scale = number(body, "scale", ctx) if "scale" in body else 1.0
     noise = number(body, "noise", ctx, nonneg=True) if "noise" in body else 0.0
+    for key, value in (("scale", scale), ("noise", noise), ("noise", noise * scale)):
+        if limits.magnitude_problem(value):
+            raise SpecError(body.at(key), ctx, limits.magnitude_problem(value))
     node, expr, where = _expr(body, name, scope, notes)
     return Observation(name=name, expr=expr, scale=scale, noise=noise, where=where)
 

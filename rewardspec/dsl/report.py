@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from rewardspec.dsl.errors import excerpt
 from rewardspec.dsl.ir import CommandRef, FieldRef, render, walk
 
 
@@ -26,7 +27,7 @@ def _reads(node) -> str:
 
 def summary(spec, compiled) -> str:
     """Multi-line text: the reward and termination tables, init and commands, then notes."""
-    lines = [f"spec {spec.name} ({spec.source}), target {compiled.target}, robot {spec.robot}, "
+    lines = [f"spec {spec.name} ({excerpt(spec.source, 1000)}), target {compiled.target}, robot {spec.robot}, "
              f"terrain {spec.terrain.type}, episode {spec.episode_s:g} s, dt {spec.control.dt:g} s", ""]
     rows = [("reward", "scale", "expression", "reads")]
     for name, t in spec.rewards.items():
@@ -56,5 +57,5 @@ def summary(spec, compiled) -> str:
     lines.append("metrics: " + ", ".join(f"{n} = {render(node)}" for n, node in compiled.ir["metrics"].items()))
     lines.append(f"state fields read: {', '.join(sorted(compiled.fields))}")
     for note in spec.notes:
-        lines.append(f"note: {note}")
+        lines.append(f"note: {excerpt(note, 1000)}")  # control and bidi characters shown escaped
     return "\n".join(lines)

@@ -15,6 +15,7 @@ import math
 from rewardspec import state as schema
 from rewardspec.dsl.errors import Collector, SpecError, did_you_mean, excerpt
 from rewardspec.dsl.yamlpos import FLOW_HINT, PList, PMap
+from rewardspec.limits import magnitude_problem
 from rewardspec.spec import Command, Control, Init, Randomization, Terrain
 
 # A1 joint ranges (rad) of pybullet_data/a1/a1.urdf; init poses outside them only earn a note.
@@ -154,8 +155,9 @@ def build_terrain(m: PMap, errs: Collector | None = None) -> Terrain:
     errs = Collector() if own else errs
     kind = m.get("type", "plane")
     if kind not in TERRAIN_TYPES:
-        errs.add(SpecError(m.at("type"), "terrain.type", f"unknown terrain '{excerpt(kind)}'"
-                           f"{did_you_mean(str(kind), TERRAIN_TYPES)} (choose {', '.join(TERRAIN_TYPES)})"))
+        hint = did_you_mean(kind, TERRAIN_TYPES) if isinstance(kind, str) else ""
+        errs.add(SpecError(m.at("type"), "terrain.type", f"unknown terrain '{excerpt(kind)}'{hint} "
+                           f"(choose {', '.join(TERRAIN_TYPES)})"))
         kind = "plane"
     rest = PMap({k: v for k, v in m.items() if k != "type"})
     rest.key_where, rest.val_where, rest.flow = m.key_where, m.val_where, m.flow  # positions of the other keys
@@ -195,6 +197,9 @@ def _command(m: PMap, name: str) -> Command:
     if "range" not in body:
         errs.add(SpecError(m.key_where[name], ctx, "missing 'range: [lo, hi]'"))
     lo_hi = errs.attempt(lambda: num_range(body, "range", ctx)) if "range" in body else None
+    too_big = lo_hi and (magnitude_problem(lo_hi[0]) or magnitude_problem(lo_hi[1]))
+    if too_big:
+        errs.add(SpecError(body.at("range"), ctx, too_big))
     resample = errs.attempt(lambda: number(body, "resample_s", ctx, positive=True), 10.0) if "resample_s" in body \
         else 10.0
     errs.raise_any()

@@ -8,8 +8,15 @@ semantics) is accepted; duplicate keys are an error.
 
 Numbers follow YAML 1.2: every float spelling is a float (``-2e-4``, ``1E3``,
 ``.5``), where PyYAML's YAML 1.1 rules would read ``-2e-4`` as a string.  This
-is the one place that decides what a number is.  Integers longer than
-:data:`MAX_INT_DIGITS` digits are an error, not a multi-second conversion.
+is the one place that decides what a number is.  A number literal longer than
+:data:`MAX_DIGITS` digits, in any spelling (decimal, ``0x``, ``0o``, ``0b``,
+``1_000``, ``1:30``), is an error, not a multi-second conversion nor an
+overflow later; expressions use the same bound (:data:`LONG_NUMBER`).
+
+YAML aliases (``*name``, also in ``<<: *name``) are refused: a 400-byte file
+of nested aliases would otherwise expand to gigabytes.  A file reached through
+``extends`` may not be a spec at all, so its errors quote none of its text
+(``quote=False``).
 """
 
 from __future__ import annotations
@@ -26,7 +33,8 @@ FLOAT_RE = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*\.[0-9_]*|\.[0-9][0-9_]*)(?:[e
     |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
     |[-+]?\.(?:inf|Inf|INF)
     |\.(?:nan|NaN|NAN))$""", re.X)
-MAX_INT_DIGITS = 40
+MAX_DIGITS = 40  # characters of one number literal (digits, base prefix, exponent), in YAML and in expressions
+LONG_NUMBER = re.compile(r"(?<![\w.])\d\w{" + str(MAX_DIGITS) + ",}")  # a literal past MAX_DIGITS, any base
 MAX_POSITIONED_CHARS = 10_000  # multi-line strings longer than this are located at their start only
 FLOW_HINT = ('; inside {...} a comma or bracket ends the value: quote the expression, e.g. '
              '{expr: "clip(x, 0.0, 1.0)"}')
@@ -104,9 +112,14 @@ def _char_positions(path: str, node) -> tuple[str, ...] | None:
     return tuple(out)
 
 
-def _make_loader(path: str):
+def _make_loader(path: str, quote: bool = True):
     class _Loader(yaml.SafeLoader):
-        pass
+        def compose_node(self, parent, index):
+            if self.check_event(yaml.AliasEvent):
+                mark = self.peek_event().start_mark
+                raise SpecError(_pos(path, mark), "yaml", "YAML aliases (*name) are not allowed in a spec; write "
+                                "the value out, or share it with extends")
+            return super().compose_node(parent, index)
 
     def construct_map(loader, node):
         loader.flatten_mapping(node)
@@ -119,9 +132,11 @@ def _make_loader(path: str):
             if not isinstance(key, str) and out.flow and isinstance(key_node, yaml.ScalarNode):
                 key = str(key_node.value)  # {expr: clip(x, 0.0, 1.0)}: a split expression, an unknown key '0.0'
             if not isinstance(key, str):
-                raise SpecError(kw, "yaml", f"mapping keys must be names, got {excerpt(repr(key))}")
+                shown = f" {excerpt(key)}" if quote and isinstance(key, (int, float)) else ""
+                raise SpecError(kw, "yaml", f"mapping keys must be names, got a {type(key).__name__}{shown}")
             if key in out:
-                raise SpecError(kw, "yaml", f"duplicate key '{key}' (first at {out.key_where[key]})")
+                shown = f" '{excerpt(key)}'" if quote else ""
+                raise SpecError(kw, "yaml", f"duplicate key{shown} (first at {out.key_where[key]})")
             out[key] = loader.construct_object(value_node, deep=True)
             out.key_where[key] = kw
             out.val_where[key], out.val_exact[key] = _scalar_start(path, value_node)
@@ -137,8 +152,8 @@ def _make_loader(path: str):
         return out
 
     def construct_int(loader, node):
-        if sum(c.isdigit() for c in str(node.value)) > MAX_INT_DIGITS:
-            raise SpecError(_pos(path, node.start_mark), "yaml", f"number with more than {MAX_INT_DIGITS} digits")
+        if sum(c.isalnum() for c in str(node.value)) > MAX_DIGITS:  # 0x, 0o, 0b, 1_000, 1:30: every spelling
+            raise SpecError(_pos(path, node.start_mark), "yaml", f"number with more than {MAX_DIGITS} digits")
         return yaml.SafeLoader.construct_yaml_int(loader, node)
 
     _Loader.add_constructor("tag:yaml.org,2002:map", construct_map)
@@ -153,21 +168,26 @@ def _make_loader(path: str):
     return _Loader
 
 
-def load_yaml(text: str, path: str):
-    """Parse ``text`` (the contents of ``path``) into PMap/PList/scalars; YAML errors become SpecError."""
+def load_yaml(text: str, path: str, quote: bool = True):
+    """Parse ``text`` (the contents of ``path``) into PMap/PList/scalars; YAML errors become SpecError.
+
+    With ``quote=False`` (a file that may not be a spec) errors say where and what, never which text.
+    """
     try:
-        return yaml.load(text, Loader=_make_loader(path))  # noqa: S506 - a SafeLoader subclass
+        return yaml.load(text, Loader=_make_loader(path, quote))  # noqa: S506 - a SafeLoader subclass
     except SpecError:
         raise
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = _pos(path, mark) if mark is not None else path
         problem = " ".join(str(exc.problem or exc.context or "invalid YAML").split())
+        if not quote:
+            problem = re.sub(r"'[^']*'|\"[^\"]*\"", "'...'", problem)
         inline = exc.context_mark is not None and mark is not None and exc.context_mark.line == mark.line
         if "flow" in str(exc.context or "") and inline:  # e.g. an unquoted foot_contact[FL,RR] inside {...}
             problem += FLOW_HINT
         raise SpecError(where, "yaml", problem) from None
     except yaml.YAMLError as exc:
-        raise SpecError(path, "yaml", " ".join(str(exc).split())) from None
+        raise SpecError(path, "yaml", " ".join(str(exc).split()) if quote else "invalid YAML") from None
     except (RecursionError, MemoryError):
         raise SpecError(path, "yaml", "the YAML is nested too deeply") from None

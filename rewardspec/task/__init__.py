@@ -1,7 +1,9 @@
 """The task layer: what an episode means (observation, commands, reward x dt, terminations vs time-outs,
-auto-reset, curriculum, env factors), written once over an array namespace for every backend.
+exploded envs, random pushes, auto-reset, curriculum, env factors, the gait memory), written once over an
+array namespace for every backend; a backend is only a physics engine.
 
-See :mod:`rewardspec.task.episode` for the step and :mod:`rewardspec.task.engines` for the engines.
+See :mod:`rewardspec.task.episode` for the step, :mod:`rewardspec.task.gait` for the carried gait fields and
+:mod:`rewardspec.task.engines` for the engines.
 """
 
 from rewardspec.task.episode import Engine, StepOut, Task, TaskState, episode_reset, episode_step

@@ -30,9 +30,21 @@ class BackendEngine:
         return self._to_torch(x).to(self.device).clone()
 
     def step(self, es, actions):
-        """One policy step of the backend."""
-        self.backend.step(actions)
+        """One policy step of the backend: ``(es, exploded)``, the exploded mask as a torch bool (N,)."""
+        exploded = self.backend.step(actions)
         self._state = None
+        return es, self._own(exploded).bool()
+
+    def invalidate(self) -> None:
+        """Forget the cached state (after the backend was edited directly: ``set_root_state``, ``set_dof_state``)."""
+        self._state = None
+
+    def push(self, es, mask, vel_xy):
+        """Set the trunk's world xy velocity of the envs in ``mask`` (one host read of the ids)."""
+        ids = mask.nonzero().squeeze(-1)
+        if ids.numel():
+            self.backend.set_base_xy_velocity(vel_xy[ids], env_ids=ids.cpu())
+            self._state = None
         return es
 
     def state(self, es) -> dict:
@@ -70,11 +82,15 @@ class MjxEngine:
         self.core = core
 
     def step(self, es, actions):
-        """One policy step (PD law, ``decimation`` physics steps, non-finite envs re-spawned)."""
+        """One policy step (PD law, ``decimation`` physics steps): ``(es, exploded)``."""
         return self.core.step(es, actions)
 
+    def push(self, es, mask, vel_xy):
+        """Trunk world xy velocity := ``vel_xy`` where ``mask``."""
+        return self.core.set_base_xy_velocity(es, mask, vel_xy)
+
     def state(self, es) -> dict:
-        """Every schema field from the raw MJX state."""
+        """Every engine field (``state.ENGINE_FIELDS``) from the raw MJX state."""
         return self.core.observe(es)
 
     def reset(self, es, mask):

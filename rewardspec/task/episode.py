@@ -2,11 +2,15 @@
 
 One policy step of a batch of envs (:func:`episode_step`)::
 
-    engine.step(actions)                     physics (the backend clips the actions, in one place)
-    state = engine.state()                   the canonical state (rewardspec.state.FIELDS)
+    engine.push(due, U(+-push_vel))          legged_gym pushes: every push_interval_s, the trunk's world xy velocity
+    exploded = engine.step(actions)          physics (the backend clips the actions, in one place)
+    state = engine.state() + gait            the engine's state (rewardspec.state.ENGINE_FIELDS), plus the
+                                             gait fields the task carries (rewardspec.task.gait)
     reward = sum(scaled terms) * dt          legged_gym: a scale is a rate per second
-    done = terminated | timed_out            terminations of the spec | episode_s reached
-    invalid = non-finite reward or state     such envs are reset, counted, and their sample masked
+    done = terminated | timed_out | invalid  terminations of the spec | episode_s reached | below
+    invalid = exploded or non-finite         reward or observation: such envs are reset, counted once as an
+                                             ended episode (neither a fall nor a time-out: no bootstrap),
+                                             and their sample is masked
     spawn = curriculum(spawn, ...)           stairs: promote / demote the ring each ended env spawns on
     engine.reset(done | invalid)             auto-reset (fresh env factors and initial state)
     commands: redrawn at reset and every resample_s
@@ -24,16 +28,18 @@ import math
 from typing import Any, NamedTuple, Protocol
 
 from rewardspec.robot.kinematics import const
-
-NUM_ACTIONS = 12
+from rewardspec.state import NUM_JOINTS
+from rewardspec.task.gait import Gait, advance_gait, gait_fields, gait_reset, restart_gait
 
 
 class Engine(Protocol):
     """A simulator as the task layer drives it: pure functions of an engine state ``es``."""
 
-    def step(self, es: Any, actions: Any) -> Any: ...  # noqa: D102 - one policy step of physics
+    def step(self, es: Any, actions: Any) -> tuple: ...  # noqa: D102 - one policy step: (es, exploded (N,) bool)
 
-    def state(self, es: Any) -> dict: ...  # noqa: D102 - every rewardspec.state field, (N, ...)
+    def push(self, es: Any, mask: Any, vel_xy: Any) -> Any: ...  # noqa: D102 - trunk world xy velocity := vel_xy where mask
+
+    def state(self, es: Any) -> dict: ...  # noqa: D102 - every rewardspec.state.ENGINE_FIELDS entry, (N, ...)
 
     def reset(self, es: Any, mask: Any) -> Any: ...  # noqa: D102 - fresh envs where mask, on es's spawn rings
 
@@ -53,6 +59,8 @@ class TaskState(NamedTuple):
     episode_terms: Any  # (N, T) per-term sums of term * dt so far
     episode_max_level: Any  # (N,) highest terrain level reached this episode
     bad_obs: Any  # (N,) 1.0 where the last observation was non-finite: reset at the next step
+    gait: Gait  # (N, ...) foot air time / first contact and last_dof_vel (episode_time is episode_length * dt)
+    dof_vel: Any  # (N, 12) joint velocities after the last step's resets: the next step's last_dof_vel
 
 
 class StepOut(NamedTuple):
@@ -64,7 +72,8 @@ class StepOut(NamedTuple):
     done: Any  # (N,) bool: the episode ended (termination, time-out, or invalid)
     time_out: Any  # (N,) bool: ended by the time limit only (PPO bootstraps these)
     terminated: Any  # (N,) bool: ended by a spec termination (a fall)
-    invalid: Any  # (N,) bool: non-finite reward, state or observation; this sample is masked
+    invalid: Any  # (N,) bool: exploded, or non-finite reward or observation; this sample is masked
+    exploded: Any  # (N,) bool: the engine's state went non-finite or ran away (EXPLODE_QVEL) in this step
     ep_reward: Any  # (N,) the ended episode's reward sum (0 where not done)
     ep_length: Any  # (N,) the ended episode's length in steps (0 where not done)
     ep_terms: Any  # (N, T) the ended episode's per-term sums (0 where not done)
@@ -123,11 +132,18 @@ class Task:
         self.obs_layout = tuple(compiled.observation_layout)  # ((name, size, scale, noise), ...)
         self.obs_dim = sum(size for _, size, _, _ in self.obs_layout)
         self.obs_noise = [float(obs_noise) * a for a in compiled.observation_noise]  # uniform +- amplitude, (D,)
+        rand = spec.randomization
+        pushes = rand.push_interval_s > 0 and rand.push_vel > 0
+        self.push_steps = float(max(1, round(rand.push_interval_s / self.dt))) if pushes else 0.0  # 0: no pushes
+        self.push_vel = float(rand.push_vel)
         nc = len(self.command_names)
-        # uniform draws per env and step: commands at reset, commands at resample, obs noise, curriculum ring
-        self.num_uniforms = 2 * nc + self.obs_dim + 1
-        self._slices = {"reset": (0, nc), "resample": (nc, 2 * nc), "noise": (2 * nc, 2 * nc + self.obs_dim),
-                        "ring": (2 * nc + self.obs_dim, 2 * nc + self.obs_dim + 1)}
+        # uniform draws per env and step: commands at reset, commands at resample, obs noise, curriculum ring,
+        # and the push's xy velocity (only when the spec pushes, so that other specs keep their draws)
+        widths = {"reset": nc, "resample": nc, "noise": self.obs_dim, "ring": 1, "push": 2 if pushes else 0}
+        self._slices, self.num_uniforms = {}, 0
+        for what, width in widths.items():
+            self._slices[what] = (self.num_uniforms, self.num_uniforms + width)
+            self.num_uniforms += width
 
     # ------------------------------------------------------------------ pieces
     def draws(self, u, what: str):
@@ -143,9 +159,12 @@ class Task:
         hi = const(xp, u, [r[1] for r in self.command_ranges])
         return lo + u * (hi - lo)
 
-    def initial(self, xp, u, like):
-        """A :class:`TaskState` of fresh episodes; ``u`` (N, num_uniforms), ``like`` any (N,) float array."""
+    def initial(self, xp, u, like, dof_vel=None):
+        """A :class:`TaskState` of fresh episodes; ``u`` (N, num_uniforms), ``like`` any (N,) float array,
+        ``dof_vel`` (N, 12) the fresh envs' joint velocities (default 0)."""
         zero = like * 0.0
+        if dof_vel is None:
+            dof_vel = zero[:, None] + const(xp, zero, [0.0] * NUM_JOINTS)
         return TaskState(
             commands=self.draw_commands(xp, self.draws(u, "reset")),
             episode_length=zero,
@@ -153,7 +172,13 @@ class Task:
             episode_terms=xp.stack([zero] * len(self.term_names), axis=-1) if self.term_names else zero[:, None][:, :0],
             episode_max_level=zero,
             bad_obs=zero,
+            gait=gait_reset(xp, dof_vel),
+            dof_vel=dof_vel,
         )
+
+    def full_state(self, state: dict, ts: TaskState) -> dict:
+        """The engine's ``state`` plus the gait fields of ``ts``: every :data:`rewardspec.state.FIELDS` entry."""
+        return {**state, **gait_fields(ts.gait, ts.episode_length, self.dt)}
 
     def command_dict(self, commands) -> dict:
         """``{name: (N,)}`` view of the command matrix, as the compiled reward takes it."""
@@ -167,6 +192,13 @@ class Task:
             obs = obs + (2.0 * self.draws(u, "noise") - 1.0) * amp
         return obs
 
+    def pushes(self, xp, ts: TaskState, u):
+        """legged_gym's random pushes: ``(due, vel_xy)``, due (N,) bool on every ``push_interval_s`` of an episode
+        (not at its start), and the trunk's new world xy velocity (N, 2), uniform in ``+-push_vel``."""
+        steps = ts.episode_length  # policy steps since the reset, before this one
+        due = (steps > 0.0) & (xp.remainder(steps, self.push_steps) == 0.0)
+        return due, (2.0 * self.draws(u, "push") - 1.0) * self.push_vel
+
     def next_spawn(self, xp, ts: TaskState, spawn, ended, terminated, u):
         """legged_gym's terrain curriculum: the spawn rings (N,) after the episodes where ``ended`` end."""
         climbed = xp.floor(ts.episode_max_level + 0.5) - spawn  # levels gained above the spawn ring
@@ -179,18 +211,23 @@ class Task:
         return xp.where(ended, new, spawn)
 
     # ------------------------------------------------------------------ one step
-    def evaluate(self, xp, ts: TaskState, state: dict):
+    def evaluate(self, xp, ts: TaskState, state: dict, exploded):
         """Reward, terminations, time-outs and validity of the state after physics; updates the sums.
 
+        ``exploded`` (N,) bool is the engine's verdict on its state: those samples are invalid and their
+        episodes end (neither a fall nor a time-out); their terms are not blamed as non-finite.
         Returns ``(ts, parts)`` where ``parts`` is a dict of the :class:`StepOut` entries known before
         the reset (everything but ``obs``, ``factors`` and ``bad_obs_columns``).
         """
         commands = self.command_dict(ts.commands)
+        length = ts.episode_length + 1.0
+        gait = advance_gait(xp, ts.gait, state["foot_contact"], ts.dof_vel, self.dt)
+        state = {**state, **gait_fields(gait, length, self.dt)}
         _, terms = self.compiled.reward(state, commands)
         if self.term_names:
             stacked = xp.stack([terms[n] for n in self.term_names], axis=-1)  # (N, T) scaled terms
             finite = xp.isfinite(stacked)
-            bad_terms = xp.sum(xp.where(finite, 0.0, 1.0), 0)  # (T,)
+            bad_terms = xp.sum(xp.where(finite | exploded[:, None], 0.0, 1.0), 0)  # (T,)
             invalid = ~xp.all(finite, -1)
             stacked = xp.where(finite, stacked, 0.0)
             reward = self._clip_total(xp, xp.sum(stacked, -1)) * self.dt
@@ -200,27 +237,29 @@ class Task:
             bad_terms = like[:0]  # (0,)
             invalid = ~xp.isfinite(like)
             reward = self._clip_total(xp, like * 0.0) * self.dt
-        invalid = invalid | (ts.bad_obs > 0.5)  # last step's observation was non-finite: restart now
+        invalid = invalid | exploded | (ts.bad_obs > 0.5)  # last step's observation was non-finite: restart now
         terminated, why = self.compiled.terminations(state, commands)
         terminated = terminated & ~invalid
         fall_cause = self.fall_cause(xp, state["projected_gravity"], why, terminated)
-        length = ts.episode_length + 1.0
         time_out = (length >= self.max_episode_length) & ~terminated & ~invalid
         done = terminated | time_out | invalid
         reward = xp.where(invalid, 0.0, reward)
         ep_reward = ts.episode_reward + reward
         ep_terms = ts.episode_terms + stacked * self.dt
-        level = state["terrain_level"]
         metrics = self.compiled.metrics(state, commands)
-        speed = metrics["forward_speed"]
-        track = xp.abs(speed - metrics["tracking"]) if self.tracks else speed * 0.0
+
+        def sane(x):  # an exploded state's metrics are not the robot's: 0
+            return xp.where(exploded, 0.0, x)
+
+        level, speed = sane(state["terrain_level"]), sane(metrics["forward_speed"])
+        track = sane(xp.abs(speed - metrics["tracking"])) if self.tracks else speed * 0.0
         d = xp.where(done, 1.0, 0.0)
         parts = dict(terms=stacked, reward=reward, done=done, time_out=time_out, terminated=terminated, invalid=invalid,
-                     ep_reward=ep_reward * d, ep_length=length * d, ep_terms=ep_terms * d[:, None],
-                     speed=speed, track_error=track, level=level, height_interval=state["height_interval"],
+                     exploded=exploded, ep_reward=ep_reward * d, ep_length=length * d, ep_terms=ep_terms * d[:, None],
+                     speed=speed, track_error=track, level=level, height_interval=sane(state["height_interval"]),
                      bad_terms=bad_terms, fall_cause=fall_cause)
         ts = ts._replace(episode_length=length, episode_reward=ep_reward, episode_terms=ep_terms,
-                         episode_max_level=xp.maximum(ts.episode_max_level, level))
+                         episode_max_level=xp.maximum(ts.episode_max_level, level), gait=gait)
         return ts, parts
 
     def fall_cause(self, xp, gravity, why: dict, terminated):
@@ -243,10 +282,11 @@ class Task:
         return total if clip is None else xp.where(total < float(clip), float(clip), total)
 
     def restart(self, xp, ts: TaskState, reset, u):
-        """Zero the episode sums where ``reset`` (bool (N,)), draw those commands, resample due ones."""
+        """Zero the episode sums and gait where ``reset`` (bool (N,)), draw those commands, resample due ones."""
         keep = xp.where(reset, 0.0, 1.0)
         ts = ts._replace(episode_length=ts.episode_length * keep, episode_reward=ts.episode_reward * keep,
-                         episode_terms=ts.episode_terms * keep[:, None], episode_max_level=ts.episode_max_level * keep)
+                         episode_terms=ts.episode_terms * keep[:, None], episode_max_level=ts.episode_max_level * keep,
+                         gait=restart_gait(xp, ts.gait, reset))
         if not self.command_names:
             return ts
         commands = xp.where(reset[:, None], self.draw_commands(xp, self.draws(u, "reset")), ts.commands)
@@ -262,18 +302,23 @@ def episode_step(task: Task, xp, engine: Engine, es, ts: TaskState, actions, u):
 
     ``u`` are the step's uniform draws (N, ``task.num_uniforms``).  Returns ``(es, ts, StepOut)``.
     """
-    es = engine.step(es, actions)
-    ts, parts = task.evaluate(xp, ts, engine.state(es))
+    if task.push_steps:
+        due, vel_xy = task.pushes(xp, ts, u)
+        es = engine.push(es, due, vel_xy)
+    es, exploded = engine.step(es, actions)
+    ts, parts = task.evaluate(xp, ts, engine.state(es), exploded)
     reset = parts["done"]
     if task.curriculum:
         spawn = task.next_spawn(xp, ts, engine.spawn_level(es), reset, parts["terminated"], u)
         es = engine.set_spawn_level(es, spawn)
     es = engine.reset(es, reset)
     ts = task.restart(xp, ts, reset, u)
-    obs = task.observe(xp, engine.state(es), ts.commands, u)
+    state = engine.state(es)
+    obs = task.observe(xp, task.full_state(state, ts), ts.commands, u)
     finite = xp.isfinite(obs)
     bad_obs = ~xp.all(finite, -1)
-    ts = ts._replace(bad_obs=xp.where(bad_obs, ts.bad_obs * 0.0 + 1.0, ts.bad_obs * 0.0))  # same dtype as before
+    ts = ts._replace(bad_obs=xp.where(bad_obs, ts.bad_obs * 0.0 + 1.0, ts.bad_obs * 0.0),  # same dtype as before
+                     dof_vel=state["dof_vel"])
     parts["invalid"] = parts["invalid"] | bad_obs  # this sample is masked; the env restarts at the next step
     out = StepOut(obs=xp.where(finite, obs, 0.0), factors=engine.env_factors(es),
                   bad_obs_columns=xp.sum(xp.where(finite, 0.0, 1.0), 0), **parts)
@@ -284,7 +329,8 @@ def episode_reset(task: Task, xp, engine: Engine, es, u):
     """Every env fresh: ``(es, ts, obs, factors)`` at the start of training or evaluation."""
     like = engine.state(es)["base_height"]
     es = engine.reset(es, xp.isfinite(like) | ~xp.isfinite(like))  # every env
-    ts = task.initial(xp, u, engine.state(es)["base_height"])
-    obs = task.observe(xp, engine.state(es), ts.commands, u)
+    state = engine.state(es)
+    ts = task.initial(xp, u, state["base_height"], state["dof_vel"])
+    obs = task.observe(xp, task.full_state(state, ts), ts.commands, u)
     return es, ts, obs, engine.env_factors(es)
 

@@ -75,11 +75,10 @@ class MjxBackend:
         with jax.default_device(self.device):
             self.core = MjxCore(spec, mj_model, mjx_model.put_model(mj_model, self.device), self.layout)
         self.mj_model = mj_model
-        self.env_origins = jax.device_put(np.zeros((self.num_envs, 3), np.float32), self.device)
         self._rng = np.random.default_rng(seed)
         donate = (0,) if self.device.platform != "cpu" else ()  # CPU XLA cannot donate buffers
         self.jit_step = jax.jit(self.core.step, donate_argnums=donate)
-        """Pure ``(MjxEnvState, actions (N, 12)) -> MjxEnvState``, jitted (auto-resets non-finite envs).
+        """Pure ``(MjxEnvState, actions (N, 12)) -> (MjxEnvState, exploded (N,))``, jitted.
 
         Pass actions placed with ``jax.device_put(a, backend.device)`` (or DLPack from
         torch): an uncommitted array compiles a second executable."""
@@ -136,11 +135,6 @@ class MjxBackend:
             raise BackendError(f"mjx: {exc}") from None
         self._state = self._state._replace(spawn_level=jax.device_put(arr, self.device))
 
-    @property
-    def num_nonfinite_resets(self) -> int:
-        """Envs reset because their state went non-finite or exploded (|qvel| > 1e3), since construction."""
-        return int(self._state.nonfinite.sum())
-
     def reset(self, env_ids=None) -> None:
         """Re-spawn ``env_ids`` (all if None) on ring ``spawn_level``: new env factors, init state + noise.
 
@@ -169,14 +163,17 @@ class MjxBackend:
         self._state = self._jit_apply_reset(self._state, mask, qpos, qvel, factors.astype(np.float32))
         self._obs = None
 
-    def step(self, actions) -> None:
-        """Apply ``(N, 12)`` actions (JAX, numpy or torch) for ``decimation`` physics steps."""
+    def step(self, actions):
+        """Apply ``(N, 12)`` actions (JAX, numpy or torch) for ``decimation`` physics steps.
+
+        Returns the exploded mask, a bool ``(N,)`` JAX array (the envs stay as they are until reset)."""
         a = self._actions(actions)
-        self._state = self.jit_step(self._state, a)
+        self._state, exploded = self.jit_step(self._state, a)
         self._obs = None
+        return exploded
 
     def state(self) -> dict:
-        """Every schema field as a float32 JAX array with the env axis first (cached until the next change)."""
+        """Every engine field (``state.ENGINE_FIELDS``), float32 JAX, env axis first (cached until the next change)."""
         if self._obs is None:
             self._obs = self._jit_observe(self._state)
         return self._obs
@@ -201,6 +198,14 @@ class MjxBackend:
         qpos, qvel = self._host_q()
         qpos[np.ix_(ids, self.layout.qpos_idx)] = pos
         qvel[np.ix_(ids, self.layout.qvel_idx)] = vel
+        self._set_q(ids, qpos, qvel)
+
+    def set_base_xy_velocity(self, vel_xy, env_ids=None) -> None:
+        """Set the trunk's world xy velocity ``(n, 2)`` of ``env_ids`` (all if None): a push."""
+        ids = self._ids(env_ids)
+        vel_xy = self._arg(vel_xy, (len(ids), 2), "vel_xy")
+        qpos, qvel = self._host_q()
+        qvel[ids, self.layout.root_v : self.layout.root_v + 2] = vel_xy
         self._set_q(ids, qpos, qvel)
 
     def qpos(self) -> np.ndarray:

@@ -48,6 +48,7 @@ def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=
     import rewardspec
     from rewardspec.backends import _common
     from rewardspec.backends.mjx import make
+    from rewardspec.task.gait import with_fresh_gait
 
     t0 = time.perf_counter()
     b = make(spec, batch, seed=0, device=device, solver_iterations=iterations, ls_iterations=ls_iterations)
@@ -59,8 +60,8 @@ def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=
     _, step_fn, observe_fn = b.functional()
 
     def fused_fn(state, a):
-        state = step_fn(state, a)
-        return state, compiled.reward(observe_fn(state), cmd)[0]
+        state, _ = step_fn(state, a)
+        return state, compiled.reward(with_fresh_gait(jnp, observe_fn(state)), cmd)[0]
 
     fused = jax.jit(fused_fn)
     reward = jax.jit(compiled.reward)
@@ -84,14 +85,14 @@ def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=
         hold["d"] = raw(hold["d"])
 
     def run_step():
-        b.env_state = b.jit_step(b.env_state, actions)
+        b.env_state, _ = b.jit_step(b.env_state, actions)
 
     def run_fused():
         hold["s"], hold["r"] = fused(hold["s"], actions)
 
     def run_stateful():
         b.step(actions)
-        hold["r"] = reward(b.state(), cmd)
+        hold["r"] = reward(with_fresh_gait(jnp, b.state()), cmd)
 
     def sync():
         jax.block_until_ready((hold, b.env_state))
@@ -115,7 +116,6 @@ def measure(spec, batch: int, steps: int, repeats: int, device=None, iterations=
     out["fused_over_raw"] = round(out["fused_steps_per_s"] / out["raw_steps_per_s"], 3)
     out["setup_s"] = round(time.perf_counter() - t0, 1)
     out["device"] = f"{b.device.platform}:{getattr(b.device, 'device_kind', '')}"
-    out["nonfinite_resets"] = b.num_nonfinite_resets
     return out
 
 

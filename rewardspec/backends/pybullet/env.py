@@ -9,9 +9,8 @@ env's targets and effective gains, ``decimation`` x ``stepSimulation`` (PyBullet
 converts PyBullet's inertial-frame base to the trunk link frame (:mod:`.frames`)
 and derives every schema field with :func:`~rewardspec.backends._common.canonical_state`
 (geometric contacts, the same formulas as the MuJoCo backends), as float32
-torch tensors cached until the next ``step``/``reset``/``set_*``.  ``step`` also
-advances the gait fields (:func:`~rewardspec.backends._common.advance_gait`, float32)
-on the feet's new contacts.
+torch tensors cached until the next ``step``/``reset``/``set_*`` (the gait fields are the
+task layer's, :mod:`rewardspec.task.gait`).
 
 PyBullet's own foot positions and contact forces stay available for checks:
 :meth:`PyBulletBackend.engine_feet`.
@@ -87,7 +86,6 @@ class PyBulletBackend:
         n, j = self.num_envs, schema.NUM_JOINTS
         self._q, self._qd = np.zeros((n, j)), np.zeros((n, j))
         self._torques, self._actions, self._last_actions = np.zeros((n, j)), np.zeros((n, j)), np.zeros((n, j))
-        self._gait = _common.gait_reset(np, np.zeros(1, np.float32), n)  # float32, like the other backends' gait
         self._factors = np.ones((n, schema.NUM_ENV_FACTORS))  # drawn by reset() below
         self._inertial_pos = np.zeros((n, 3))
         self._inertial_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
@@ -95,8 +93,6 @@ class PyBulletBackend:
         self._mj_order = None  # canonical -> MuJoCo qpos order, built on the first qpos() call
         # draw order (spawn levels, then per reset: factors, init state) as torch_mujoco: equal seeds, equal envs
         self._spawn = _common.sample_spawn_levels(self._rng, spec.terrain, n)
-        self.env_origins = torch.zeros(n, 3)  # every env is its own world, centred on the terrain
-        self.num_nonfinite_resets = 0
         self._cache = None  # state() dict, until the next change
         self._raw = None  # (N, 13) raw PyBullet base states read since the last change
         self.reset()
@@ -170,11 +166,14 @@ class PyBulletBackend:
         init = _common.sample_init_state(self._rng, spec.init, spec.terrain, levels)
         self.set_root_state(init.pos, init.quat, init.lin_vel, init.ang_vel, env_ids=ids)
         self.set_dof_state(init.dof_pos, init.dof_vel, env_ids=ids)
-        for buf in (self._torques, self._actions, self._last_actions, *self._gait):
+        for buf in (self._torques, self._actions, self._last_actions):
             buf[ids] = 0.0
 
-    def step(self, actions) -> None:
+    def step(self, actions):
         """Apply ``actions`` (N, 12) as PD targets around the default pose for ``decimation`` physics steps.
+
+        Returns the exploded mask, bool ``(N,)`` torch (:func:`~rewardspec.backends._common.exploded` of the
+        base and joint state).
 
         rewardspec's PD law runs inside PyBullet (:func:`.control.step_engine_pd`), or in numpy at
         every physics step when some ``kd_eff`` is 0 (:func:`.control.step_explicit`); ``torques``
@@ -186,7 +185,6 @@ class PyBulletBackend:
         kp, kd = _common.pd_gains(ctrl, self._factors)
         target = _common.pd_targets(np, a, self._q0, ctrl)
         limit = float(ctrl.torque_limit)
-        dof_vel_before = self._qd.astype(np.float32)
         q, qd, q_last, qd_last, bases = self._group.step(
             self._q, self._qd, target, kp, kd, *self._joint_range, limit, int(ctrl.decimation)
         )
@@ -196,21 +194,9 @@ class PyBulletBackend:
         self._actions = a
         self._invalidate()
         self._raw = bases  # reused by state() unless an env is reset
-        pos, quat, _, _ = self._read_bases()
-        contact = _common.foot_contact(np, self.spec.terrain, pos, quat, self._q)
-        self._gait = _common.advance_gait(np, self._gait, contact.astype(np.float32), dof_vel_before, ctrl.dt)
-        self._reset_exploded()
-
-    def _reset_exploded(self) -> None:
-        """Reset (and count) envs whose joint or base state is non-finite or faster than ``EXPLODE_QVEL``."""
-        raw = self._raw
-        bad = _common.nonfinite_envs(
-            np.concatenate([raw[:, 0:7], self._q], axis=1), np.concatenate([raw[:, 7:13], self._qd], axis=1)
-        )
-        if bad.any():
-            ids = np.flatnonzero(bad)
-            self.num_nonfinite_resets += len(ids)
-            self.reset(ids)
+        self._read_bases()  # every step: keeps base_quat's hemisphere continuous (see _read_bases)
+        qpos, qvel = np.concatenate([bases[:, 0:7], q], axis=1), np.concatenate([bases[:, 7:13], qd], axis=1)
+        return self._torch.from_numpy(_common.exploded(np, qpos, qvel)).to(self.device)
 
     # ------------------------------------------------------------------- state
     def _read_bases(self):
@@ -235,7 +221,7 @@ class PyBulletBackend:
         return pos, quat, lin_vel, ang_vel
 
     def state(self) -> dict:
-        """Every ``rewardspec.state.FIELDS`` entry as a float32 torch tensor ``(num_envs, *shape)``."""
+        """Every ``rewardspec.state.ENGINE_FIELDS`` entry as a float32 torch tensor ``(num_envs, *shape)``."""
         if self._cache is None:
             pos, quat, lin_vel, ang_vel = self._read_bases()
             fields = _common.canonical_state(
@@ -251,7 +237,6 @@ class PyBulletBackend:
                 torques=self._torques,
                 actions=self._actions,
                 last_actions=self._last_actions,
-                gait=self._gait,
             )
             self._cache = {  # fresh float32 copies: callers may write to them
                 k: self._torch.from_numpy(np.array(v, dtype=np.float32)).to(self.device) for k, v in fields.items()
@@ -300,6 +285,19 @@ class PyBulletBackend:
         qd = self._np(vel, (len(ids), schema.NUM_JOINTS), "dof vel")
         self._group.set_dof(ids, q, qd)
         self._q[ids], self._qd[ids] = q, qd
+        self._invalidate()
+
+    def set_base_xy_velocity(self, vel_xy, env_ids=None) -> None:
+        """Set the trunk link's world xy velocity (a push): vertical and angular velocity and the pose unchanged."""
+        ids = self._ids(env_ids)
+        v = self._np(vel_xy, (len(ids), 2), "vel_xy")
+        if not len(ids):
+            return
+        _, _, lin_link, _ = self._read_bases()
+        raw = self._raw  # PyBullet's base (the CoM) moves with the link origin: same angular velocity, same arm
+        lin = raw[ids, 7:10].copy()
+        lin[:, :2] += v - lin_link[ids, :2]
+        self._group.set_velocity(ids, lin, raw[ids, 10:13].copy())
         self._invalidate()
 
     def close(self) -> None:

@@ -45,6 +45,12 @@ class Worlds:
             w.p.resetBasePositionAndOrientation(w.robot, pos[row], orn_xyzw[row], physicsClientId=w.cid)
             w.p.resetBaseVelocity(w.robot, lin_vel[row], ang_vel[row], physicsClientId=w.cid)
 
+    def set_velocity(self, ids, lin_vel, ang_vel) -> None:
+        """Set the base (inertial frame) world velocities of envs ``ids``, the pose unchanged."""
+        for row, i in enumerate(ids):
+            w = self.worlds[i]
+            w.p.resetBaseVelocity(w.robot, lin_vel[row], ang_vel[row], physicsClientId=w.cid)
+
     def set_dof(self, ids, q, qd) -> None:
         """Set joint positions/velocities ``(k, 12)`` of envs ``ids``."""
         for row, i in enumerate(ids):
@@ -185,6 +191,10 @@ class WorkerWorlds:
     def set_root(self, ids, pos, orn_xyzw, lin_vel, ang_vel) -> None:
         """See :meth:`Worlds.set_root`."""
         self._by_ids("set_root", ids, pos, orn_xyzw, lin_vel, ang_vel)
+
+    def set_velocity(self, ids, lin_vel, ang_vel) -> None:
+        """See :meth:`Worlds.set_velocity`."""
+        self._by_ids("set_velocity", ids, lin_vel, ang_vel)
 
     def set_dof(self, ids, q, qd) -> None:
         """See :meth:`Worlds.set_dof`."""

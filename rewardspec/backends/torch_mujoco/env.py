@@ -18,9 +18,8 @@ Design (fast and exact):
   offset, PD gains); one shared model when the spec randomises none of them.
 * ``torques`` (the last physics step's) are recomputed from the state before
   that step with the same law; derived fields come from
-  :func:`rewardspec.backends._common.canonical_state`, the code every backend uses;
-  the gait fields are a float32 :class:`~rewardspec.backends._common.Gait`
-  advanced by :func:`~rewardspec.backends._common.advance_gait` in ``step``.
+  :func:`rewardspec.backends._common.canonical_state`, the code every backend uses
+  (the gait fields are the task layer's, :mod:`rewardspec.task.gait`).
 
 Threads: ``REWARDSPEC_MUJOCO_THREADS`` (default ``min(cpus, num_envs // 16)``; 0 = caller thread).
 """
@@ -98,7 +97,6 @@ class TorchMujocoBackend:
         self.spec = spec
         self.num_envs = n = int(num_envs)
         self.device = torch.device(device if device is not None else "cpu")
-        self.num_nonfinite_resets = 0
         self._rng = np.random.default_rng(seed)
         self._control, self._terrain, self._rand = spec.control, spec.terrain, spec.randomization
 
@@ -143,12 +141,7 @@ class TorchMujocoBackend:
         self._torques = np.zeros((n, NUM_JOINTS))
         self._kp_eff = np.zeros((n, NUM_JOINTS))
         self._kd_eff = np.zeros((n, NUM_JOINTS))
-        self._steps = np.zeros(n, dtype=np.int64)
-        self._gait = C.gait_reset(np, self._q0_32, n)  # float32 numpy, like the other backends' gait
-        push_s = self._rand.push_interval_s
-        self._push_every = int(round(push_s / spec.control.dt)) if push_s > 0 and self._rand.push_vel > 0 else 0
         self._spawn_level = C.sample_spawn_levels(self._rng, spec.terrain, n)
-        self.env_origins = torch.zeros((n, 3), device=self.device)
         self.reset()
 
     # ------------------------------------------------------------------ properties
@@ -239,9 +232,8 @@ class TorchMujocoBackend:
         self._write_root(ids, s.pos, s.quat, s.lin_vel, s.ang_vel)
         self._qpos[_rows_cols(ids, self._qi)] = s.dof_pos
         self._qvel[_rows_cols(ids, self._vi)] = s.dof_vel
-        for buf in (self._actions, self._last_actions, self._torques, *self._gait):
+        for buf in (self._actions, self._last_actions, self._torques):
             buf[ids] = 0.0
-        self._steps[ids] = 0
 
     def set_root_state(self, pos, quat_wxyz, lin_vel_world, ang_vel_world, env_ids=None) -> None:
         """Overwrite trunk pose and velocities (world frame, ``pos`` relative to the env origin)."""
@@ -262,8 +254,15 @@ class TorchMujocoBackend:
         self._qpos[_rows_cols(ids, self._qi)] = self._array(pos, "dof pos", (NUM_JOINTS,), k)
         self._qvel[_rows_cols(ids, self._vi)] = self._array(vel, "dof vel", (NUM_JOINTS,), k)
 
-    def step(self, actions) -> None:
-        """One policy step: ``decimation`` physics steps, the PD law re-evaluated at each (targets held)."""
+    def set_base_xy_velocity(self, vel_xy, env_ids=None) -> None:
+        """Overwrite the trunk's world-frame xy velocity (a push); height and angular velocity unchanged."""
+        ids = self._ids(env_ids)
+        self._qvel[ids, 0:2] = self._array(vel_xy, "vel_xy", (2,), ids.size)
+
+    def step(self, actions) -> torch.Tensor:
+        """One policy step: ``decimation`` physics steps, the PD law re-evaluated at each (targets held).
+
+        Returns the exploded mask, bool ``(N,)`` on ``device`` (:func:`~rewardspec.backends._common.exploded`)."""
         if isinstance(actions, torch.Tensor):
             actions = actions.detach().cpu().numpy()
         a = np.asarray(actions, dtype=np.float64)
@@ -271,8 +270,6 @@ class TorchMujocoBackend:
             raise BackendError(f"{self.name}: actions must have shape ({self.num_envs}, {NUM_JOINTS}), got {a.shape}")
         self._last_actions[:] = self._actions
         self._actions[:] = C.clip_actions(np, a, self._control)  # the one clip: stored and reported clipped
-        self._push()
-        dof_vel_before = self._qvel[:, self._vi].astype(np.float32)
         target = C.pd_targets(np, self._actions, self._q0, self._control)
         dec = self._ctrl.shape[1]
         self._ctrl[:, :, self._ai] = target[:, None, :]  # PD targets, held for the policy step
@@ -287,26 +284,10 @@ class TorchMujocoBackend:
             self._kp_eff * (target - q) - self._kd_eff * qd, -self._control.torque_limit, self._control.torque_limit
         )
         self._state[:] = self._out[:, -1]
-        self._steps += 1
-        qpos = self._qpos.astype(np.float32)  # the float32 state that state() reads
-        contact = C.foot_contact(np, self._terrain, qpos[:, 0:3], qpos[:, 3:7], qpos[:, self._qi])
-        self._gait = C.advance_gait(np, self._gait, contact, dof_vel_before, self._control.dt)
-        bad = C.nonfinite_envs(self._qpos, self._qvel)
-        if bad.any():
-            ids = np.nonzero(bad)[0]
-            self.num_nonfinite_resets += int(ids.size)
-            self.reset(ids)
-
-    def _push(self) -> None:
-        """legged_gym random pushes: every ``push_interval_s`` set the trunk's world xy velocity to U(+-push_vel)."""
-        if not self._push_every:
-            return
-        ids = np.nonzero((self._steps > 0) & (self._steps % self._push_every == 0))[0]
-        if ids.size:
-            self._qvel[ids, 0:2] = self._rng.uniform(-1, 1, (ids.size, 2)) * self._rand.push_vel
+        return torch.from_numpy(C.exploded(np, self._qpos, self._qvel)).to(self.device)
 
     def state(self) -> dict[str, torch.Tensor]:
-        """Every schema field as a float32 torch tensor ``(N, ...)`` on ``device``.
+        """Every engine field (``state.ENGINE_FIELDS``) as a float32 torch tensor ``(N, ...)`` on ``device``.
 
         Computed in numpy float32 (far cheaper than torch for these small arrays)
         and handed to torch without a copy.
@@ -328,7 +309,6 @@ class TorchMujocoBackend:
             torques=self._torques.astype(np.float32),
             actions=self._actions.astype(np.float32),
             last_actions=self._last_actions.astype(np.float32),
-            gait=C.Gait(*(g.copy() for g in self._gait)),
         )
         out = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in out.items()}
         return out if self.device.type == "cpu" else {k: v.to(self.device) for k, v in out.items()}
