@@ -5,7 +5,8 @@ backend (``torch_mujoco``, MuJoCo on the CPU in float64, when it is selected):
 
 1. ``state``: the same random root/joint states (random orientations, the
    spec's init pose among them) set in every backend give the same schema
-   fields (all but :data:`HISTORY`, which a set state does not determine).
+   fields (all but :data:`HISTORY`, which a set state does not determine: ``foot_force``, the last
+   physics step's contact solution, is compared in the rollout).
    Asserted: MJX <= 1e-5; PyBullet <= 1e-4 on every field (the issue's
    kinematic fields -- projected gravity, body-frame velocities, foot heights --
    and the rest, which are the same kinematics).
@@ -13,13 +14,15 @@ backend (``torch_mujoco``, MuJoCo on the CPU in float64, when it is selected):
    target too) on those states, with the same random :data:`HISTORY` values,
    agree, relative error ``|a - b| / max(1, |b|)``.
 3. ``rollout``: 1 s from the spec's init pose (no noise, nominal env factors;
-   on ``pit_stairs`` standing on ring 2) under the same open-loop PD targets.  MJX vs MuJoCo is asserted within
-   :data:`ROLLOUT_TOL`; PyBullet's divergence is measured and reported only
+   on ``pit_stairs`` standing on ring 2) under the same open-loop PD targets, as many envs
+   as the other checks (so MJX compiles its step and observe programs once for all checks).
+   MJX vs MuJoCo is asserted within :data:`ROLLOUT_TOL`; PyBullet's divergence is measured and reported only
    (contact and joint-limit models differ between the engines).
 4. ``robustness``: every backend, the spec as written (randomisation, noise):
    many resets and random-action steps; no NaN, shapes and dtypes per the schema.
 
-The exit status is 1 when an asserted tolerance fails, 0 otherwise.
+MJX's programs are compiled at XLA optimisation level 0 (:func:`make_backend`): compiling is nearly
+all of these checks' cost.  The exit status is 1 when an asserted tolerance fails, 0 otherwise.
 ``python -m rewardspec.consistency SPEC`` runs it without the ``rewardspec`` CLI.
 """
 
@@ -40,9 +43,9 @@ from rewardspec.task.gait import advance_gait, gait_fields, gait_reset
 
 DEFAULT_BACKENDS = tuple(BACKENDS)
 REFERENCE_ORDER = ("torch_mujoco", "mjx", "pybullet")
-HISTORY = ("torques", "actions", "last_actions", *schema.GAIT_FIELDS)
-"""Fields that remember earlier steps, not part of a set state: skipped in check 1, drawn at random for check 2,
-compared in check 3's rollout."""
+HISTORY = ("torques", "actions", "last_actions", "foot_force", *schema.GAIT_FIELDS)
+"""Fields that remember earlier steps (the last physics step's torques and contact solution among them), not part
+of a set state: skipped in check 1, drawn at random for check 2, compared in check 3's rollout."""
 CONTACT_FORCE_N = 1.0  # an engine contact counts when its normal force exceeds this (the schema's threshold)
 
 STATE_TOL = {"mjx": 1e-5, "pybullet": 1e-4, "torch_mujoco": 1e-5}
@@ -60,6 +63,8 @@ ROLLOUT_TOL = {
     "projected_gravity": 1e-3,
     "dof_pos": 1e-3,
     "foot_height": 1e-3,
+    "foot_pos_b": 1e-3,
+    "foot_force": 1.0,
     "base_lin_vel": 1e-2,
     "base_ang_vel": 1e-1,
     "dof_vel": 1e-1,
@@ -68,7 +73,8 @@ ROLLOUT_TOL = {
     "episode_time": 1e-6,
 }
 """Check 3, MJX vs MuJoCo CPU: max abs error over the 1 s rollout (float32 MJX vs float64 MuJoCo; measured
-on the CPU, plain.yaml: ~2e-6 on poses, 3e-5 on joints, 2e-3 rad/s on joint speeds, 5e-4 m/s on foot speeds).
+on the CPU, plain.yaml, 8 envs: ~3e-6 on poses, 4e-5 on joints, 3e-3 rad/s on joint speeds, 5e-4 m/s on foot
+speeds, 3e-2 N on foot forces of 30..170 N).
 The gait fields come from the task layer's rule (:mod:`rewardspec.task.gait`) on each backend's
 ``foot_contact`` and ``dof_vel``; ``episode_time`` is the step count x ``dt``.  ``foot_contact`` and what is
 counted from it (``foot_first_contact``, ``foot_air_time``) are measured, not asserted: they step at the 0.5 mm
@@ -126,6 +132,24 @@ def random_states(rng: np.random.Generator, spec, n: int) -> dict:
         "dof_pos": q,
         "dof_vel": rng.normal(size=(n, 12)) * 3.0,
     }
+
+
+def make_backend(name: str, spec, num_envs: int, seed: int = 0):
+    """``backends.make`` for these checks: MJX compiles at XLA optimisation level 0 (``fast_compile``).
+
+    The checks run about a hundred steps, so MJX's compile time is nearly all of their cost; its
+    float32 programs round differently, well inside every tolerance below.
+    """
+    from rewardspec.backends import make
+
+    if name != "mjx":
+        return make(name, spec, num_envs, seed=seed)
+    from rewardspec import quiet_imports
+
+    quiet_imports.import_mjx()  # as backends.make does: mujoco.mjx without its missing-Warp notice
+    from rewardspec.backends import mjx
+
+    return mjx.make(spec, num_envs, seed=seed, fast_compile=True)
 
 
 def set_state(backend, s: dict) -> None:
@@ -314,8 +338,6 @@ def check_robustness(backend, steps: int, rng: np.random.Generator) -> dict:
 
 def run(spec, names, num_envs: int = 8, seed: int = 0, rollout_s: float = 1.0, robust_steps: int = 60) -> dict:
     """Run the four checks on backends ``names``; returns the JSON-ready report (``report["ok"]``)."""
-    from rewardspec.backends import make
-
     reference = next(r for r in REFERENCE_ORDER if r in names)
     rng = np.random.default_rng(seed)
     report = {"spec": spec.name, "source": spec.source, "backends": list(names), "reference": reference}
@@ -324,7 +346,7 @@ def run(spec, names, num_envs: int = 8, seed: int = 0, rollout_s: float = 1.0, r
         backends = {}
         for name in names:
             bar.describe(f"consistency: build {name}")
-            backends[name] = make(name, spec, num_envs, seed=seed)
+            backends[name] = make_backend(name, spec, num_envs, seed=seed)
             bar.update()
         states = random_states(rng, spec, num_envs)
         bar.describe("consistency: state")
@@ -341,7 +363,8 @@ def run(spec, names, num_envs: int = 8, seed: int = 0, rollout_s: float = 1.0, r
         for b in backends.values():
             if hasattr(b, "close"):
                 b.close()
-        report["rollout"] = check_rollout(make, spec, names, reference, min(num_envs, 4), rollout_s, bar)
+        # as many envs as checks 1, 2, 4: MJX's step and observe programs, compiled once, serve every check
+        report["rollout"] = check_rollout(make_backend, spec, names, reference, num_envs, rollout_s, bar)
     ok = all(r["ok"] for check in ("state", "rewards") for rows in report[check].values() for r in rows.values())
     ok &= all(r["ok"] for rows in report["rollout"]["table"].values() for r in rows.values())
     ok &= all(r["ok"] for r in report["robustness"].values())

@@ -107,6 +107,12 @@ _FIELDS: tuple[Field, ...] = (
     Field("foot_height", (4,), "leg", "world", "m", "Foot sphere centre height above the terrain under it."),
     Field("foot_vel", (4, 3), "leg_xyz", "world", "m/s",
           "Foot sphere centre linear velocity (world frame), from the trunk velocities and J(q) qd."),
+    Field("foot_pos_b", (4, 3), "leg_xyz", "body", "m",
+          "Foot sphere centre positions in the trunk (body) frame, from the joint angles (forward kinematics)."),
+    Field("foot_force", (4,), "leg", "-", "N",
+          "Normal contact force on each foot sphere from the engine's contact solution of the last physics "
+          "step (MuJoCo: mj_contactForce, MJX: the contacts' efc forces, PyBullet: getContactPoints); "
+          "0 after a reset."),
     Field("foot_air_time", (4,), "leg", "-", "s",
           "Time since the foot was last in contact (or the reset); on the touchdown step the flight just "
           "ended; 0 while it stays in contact (legged_gym's feet_air_time as read at first contact)."),

@@ -4,16 +4,21 @@ The backend's trajectory (``backend.qpos()``: MuJoCo-ordered ``qpos`` of every
 env) is replayed into the shared A1 model of :mod:`rewardspec.robot` (built
 with the spec's terrain and visual meshes, plus a checker floor and a light
 sky for depth) and drawn by ``mujoco.Renderer`` with a tracking camera on the
-trunk.  Every frame carries an overlay: time, forward speed, the speed
-command and the step's reward.  With ``--num-envs N`` the first ``min(N, 4)``
-envs are shown side by side.  Rendering is offscreen: ``MUJOCO_GL`` when set,
-else the first of EGL and OSMesa that works here (:mod:`rma.gl`).
-GIFs are written with Pillow; ``.mp4`` needs ``imageio`` with ffmpeg,
+trunk: one model, one ``MjData`` and one renderer for every frame, a
+kinematics pass per pose and a draw whose GL work :class:`Look` sets (by
+default no multisampling and no shadow pass, which this scene does not show;
+``bench/play_speed.py`` times it against the old way).  Every frame carries
+an overlay: time, forward speed, the speed command and the step's reward.
+With ``--num-envs N`` the first ``min(N, 4)`` envs are shown side by side.
+Rendering is offscreen: ``MUJOCO_GL`` when set, else the first of EGL and
+OSMesa that works here (:mod:`rma.gl`).  GIFs are written with Pillow (each
+frame's palette by the fast octree); ``.mp4`` needs ``imageio`` with ffmpeg,
 otherwise the command says so.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass
 
@@ -106,16 +111,24 @@ def scene_model(spec):
     return ms.compile()
 
 
+@functools.lru_cache(maxsize=8)
+def _font(size: int):
+    """Pillow's default font at ``size`` px, loaded once per size (not once per frame)."""
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except (TypeError, OSError):  # Pillow without FreeType: the fixed bitmap font
+        return ImageFont.load_default()
+
+
 def _overlay(frame: np.ndarray, lines: list[str]) -> np.ndarray:
     """``frame`` with ``lines`` of white text on a dark box in its top-left corner."""
-    from PIL import Image, ImageDraw, ImageFont
+    from PIL import Image, ImageDraw
 
     image = Image.fromarray(frame)
     size = max(9, frame.shape[0] // 22)
-    try:
-        font = ImageFont.load_default(size=size)
-    except (TypeError, OSError):  # Pillow without FreeType: the fixed bitmap font
-        font = ImageFont.load_default()
+    font = _font(size)
     draw = ImageDraw.Draw(image, "RGBA")
     pad, step = max(2, size // 3), size + max(1, size // 4)
     width = max(draw.textlength(line, font=font) for line in lines)
@@ -130,8 +143,29 @@ def _grid(k: int) -> tuple[int, int]:
     return (2, 2) if k == 4 else (1, k)
 
 
-def render(spec, run: Rollout, width: int, height: int, every: int = 1) -> list[np.ndarray]:
-    """RGB frames (height, width, 3) of every ``every``-th pose: one tile per shown env, tracking camera, overlay."""
+@dataclass(frozen=True)
+class Look:
+    """How much GL work one frame gets: MSAA samples, the shadow pass, the floor's reflection pass."""
+
+    samples: int
+    shadows: bool
+    reflection: bool
+
+
+FULL = Look(samples=4, shadows=True, reflection=True)  # MuJoCo's defaults: what ``rma play`` drew before
+FAST = Look(samples=0, shadows=False, reflection=True)  # the default: the same picture for ~3x less work
+
+
+def render(spec, run: Rollout, width: int, height: int, every: int = 1, look: Look = FAST) -> list[np.ndarray]:
+    """RGB frames (height, width, 3) of every ``every``-th pose: one tile per shown env, tracking camera, overlay.
+
+    One model, one ``MjData`` and one ``mujoco.Renderer`` serve every frame; a pose costs a
+    kinematics pass (what the tracking camera and the scene need, no dynamics) and a draw.
+    ``look`` sets the per-frame GL work.  :data:`FAST` skips the shadow pass (the scene's light
+    casts no visible shadow: those pixels are identical) and 4x multisampling (edges a little
+    harder: ~0.3 of 255 per pixel on average); camera, floor, sky, reflection and overlay are
+    those of :data:`FULL`.
+    """
     gl.choose()  # before mujoco is imported here
     import mujoco
 
@@ -140,6 +174,7 @@ def render(spec, run: Rollout, width: int, height: int, every: int = 1) -> list[
     model = scene_model(spec)
     if run.qpos.shape[-1] != model.nq:
         raise RMAError(f"backend qpos has {run.qpos.shape[-1]} values, the render model expects {model.nq}")
+    model.vis.quality.offsamples = look.samples
     k = run.qpos.shape[1]
     rows, cols = _grid(k)
     tile_w, tile_h = width // cols, height // rows
@@ -154,17 +189,17 @@ def render(spec, run: Rollout, width: int, height: int, every: int = 1) -> list[
     try:
         with Bar(len(indices), "play: render", unit="frame") as bar:
             for t in indices:
-                tiles = []
+                frame = np.zeros((height, width, 3), dtype=np.uint8)
                 for e in range(k):
                     data.qpos[:] = run.qpos[t, e]
                     mujoco.mj_kinematics(model, data)
                     mujoco.mj_comPos(model, data)  # subtree_com, which the tracking camera looks at
                     renderer.update_scene(data, camera)
-                    tiles.append(_overlay(renderer.render(), _overlay_lines(run, t, e, k)))
-                frame = np.zeros((height, width, 3), dtype=np.uint8)
-                for e, tile in enumerate(tiles):
+                    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = look.shadows
+                    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = look.reflection
                     r, c = divmod(e, cols)
-                    frame[r * tile_h:(r + 1) * tile_h, c * tile_w:(c + 1) * tile_w] = tile
+                    frame[r * tile_h:(r + 1) * tile_h, c * tile_w:(c + 1) * tile_w] = _overlay(
+                        renderer.render(), _overlay_lines(run, t, e, k))
                 frames.append(frame)
                 bar.update()
     finally:
@@ -184,13 +219,15 @@ def _overlay_lines(run: Rollout, t: int, env: int, shown: int) -> list[str]:
 
 
 def write_video(path: str, frames: list[np.ndarray], fps: float) -> None:
-    """``.gif`` with Pillow, ``.mp4`` with imageio+ffmpeg when available."""
+    """``.gif`` with Pillow (each frame its own 256-colour palette), ``.mp4`` with imageio+ffmpeg when available."""
     ext = os.path.splitext(path)[1].lower()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     if ext == ".gif":
         from PIL import Image
 
-        images = [Image.fromarray(f) for f in frames]
+        # Each frame's 256 colours by the fast octree: ~2 ms a 480x360 frame, where Pillow's default (median cut)
+        # takes ~15 ms; the tones differ by ~1 level of 255 on average
+        images = [Image.fromarray(f).quantize(256, method=Image.Quantize.FASTOCTREE) for f in frames]
         images[0].save(path, save_all=True, append_images=images[1:], duration=int(round(1000 / fps)), loop=0)
         return
     try:

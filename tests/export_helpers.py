@@ -7,6 +7,8 @@ import zipfile
 
 import torch
 
+from tests.a1_spec_blocks import CONTROL, quadruped_init
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEPLOY_LOOP = os.path.join(ROOT, "bench", "deploy_loop.py")
 
@@ -16,17 +18,8 @@ WALK = {
     "name": "export_walk",
     "robot": "a1",
     "episode_s": 4.0,
-    "control": {"sim_dt": 0.005, "decimation": 4, "kp": 20.0, "kd": 0.5, "action_scale": 0.25},
-    "init": {
-        "base_quat": {"wxyz": [1.0, 0.0, 0.0, 0.0]},
-        "base_pos": [0.0, 0.0, "auto"],
-        "joints": {"FR_hip": -0.1, "FL_hip": 0.1, "RR_hip": -0.1, "RL_hip": 0.1, "FR_thigh": 0.8,
-                   "FL_thigh": 0.8, "RR_thigh": 1.0, "RL_thigh": 1.0, "FR_calf": -1.5, "FL_calf": -1.5,
-                   "RR_calf": -1.5, "RL_calf": -1.5},
-        "dof_pos_noise": 0.1,
-        "base_yaw_noise": 3.14159,
-        "base_vel_noise": 0.3,
-    },
+    "control": dict(CONTROL),
+    "init": quadruped_init(dof_pos_noise=0.1, base_yaw_noise=3.14159, base_vel_noise=0.3),
     "commands": {"vel_x": {"range": [-1.0, 1.0]}, "vel_y": {"range": [-0.5, 0.5]},
                  "yaw_rate": {"range": [-1.0, 1.0]}},
     "rewards": {

@@ -44,7 +44,8 @@ def _to_torch(d):
 
 def test_specs_present():
     names = {p.name for p in SPECS}
-    assert {"plain.yaml", "stairs.yaml", "a1_flat_walk.yaml", "trot.yaml", "pronk.yaml"} <= names
+    assert {"plain.yaml", "stairs.yaml", "a1_flat_walk.yaml", "trot.yaml", "pronk.yaml", "bound.yaml",
+            "tripod_fr_up.yaml"} <= names
 
 
 @pytest.mark.parametrize("name", [p.name for p in SPECS])

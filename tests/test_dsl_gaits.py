@@ -1,4 +1,4 @@
-"""The gait specs (trot, pronk) and a1_flat_walk's legged_gym terms, against hand references; the trot's clock.
+"""The gait specs (trot, pronk, bound, tripod_fr_up) and a1_flat_walk's legged_gym terms against hand references.
 
 ``tests/test_dsl_compile.py`` already compiles every shipped spec and holds
 JAX == torch on every term; here each gait term is held against numpy written
@@ -109,35 +109,68 @@ def test_pronk_hops_all_feet_together_with_a_flight():
     np.testing.assert_allclose(_term(spec, "hop_phase", st, cmd), right, rtol=1e-6)
 
 
+def test_bound_moves_the_front_pair_then_the_hind_pair():
+    spec = _load("bound.yaml")
+    offsets = spec.params["phase_offset"]
+    assert dict(zip(schema.LEG_NAMES, offsets, strict=True)) == {"FR": 0.0, "FL": 0.0, "RR": 0.5, "RL": 0.5}
+    st = _gait_state(4)
+    st["episode_time"][:2] = [0.02, 0.22]  # phase 0.05 (front pair down) and 0.55 (hind pair down)
+    want = _stance(st["episode_time"], 2.5, offsets, 0.4)
+    np.testing.assert_array_equal(want[:2], [[1, 1, 0, 0], [0, 0, 1, 1]])
+    cmd = random_commands(spec, N)
+    st["foot_contact"][:] = want
+    np.testing.assert_allclose(_term(spec, "gait_contact", st, cmd), 1.0)
+    st = _gait_state(5)
+    right = (st["foot_contact"] > 0.5) == _stance(st["episode_time"], 2.5, offsets, 0.4)
+    np.testing.assert_allclose(_term(spec, "gait_contact", st, cmd), right.mean(-1), rtol=1e-6)
+    c = st["foot_contact"]  # FR FL RR RL: right minus left, front and hind
+    together = np.square(c[:, 0] - c[:, 1]) + np.square(c[:, 2] - c[:, 3])
+    np.testing.assert_allclose(_term(spec, "pairs_together", st, cmd), together, rtol=1e-6)
+    roll = np.square(st["projected_gravity"][:, 1]) + 0.05 * np.square(st["base_ang_vel"][:, 0])
+    np.testing.assert_allclose(_term(spec, "roll", st, cmd), roll, rtol=1e-5)
+
+
+def test_tripod_steps_on_fl_rr_rl_and_holds_fr_up():
+    spec = _load("tripod_fr_up.yaml")
+    st = _gait_state(6)
+    cmd = random_commands(spec, N)
+    stepping = [1, 2, 3]  # FL RR RL
+    stance = _stance(st["episode_time"], 1.5, [0.0, 0.333, 0.667], 0.667)
+    right = ((st["foot_contact"][:, stepping] > 0.5) == stance).mean(-1)
+    np.testing.assert_allclose(_term(spec, "gait_contact", st, cmd), right, rtol=1e-6)
+    st["foot_contact"][:, 0] = 1.0 - st["foot_contact"][:, 0]  # FR's contact is never read by the gait term
+    np.testing.assert_allclose(_term(spec, "gait_contact", st, cmd), right, rtol=1e-6)
+    np.testing.assert_allclose(_term(spec, "fr_contact", st, cmd), st["foot_contact"][:, 0])
+    up = np.minimum(st["foot_height"][:, 0], 0.12) / 0.12
+    np.testing.assert_allclose(_term(spec, "fr_up", st, cmd), up, rtol=1e-5)
+    tucked = np.square(st["dof_pos"][:, :3] - st["default_dof_pos"][:, :3]).sum(-1)
+    np.testing.assert_allclose(_term(spec, "fr_tucked", st, cmd), tucked, rtol=1e-5)
+    c, v = st["foot_contact"][:, stepping], st["foot_vel"][:, stepping, :2]
+    np.testing.assert_allclose(_term(spec, "feet_slip", st, cmd), (c * np.square(v).sum(-1)).sum(-1), rtol=1e-5)
+
+
 def test_trot_clock_observation_follows_episode_time_on_torch_mujoco():
-    """The observation's clock is sin/cos(2 pi 2 Hz episode_time); episode_time advances by dt per step and
-    restarts at a reset."""
-    from rewardspec.backends import make
+    """The observation's clock is sin/cos(2 pi 2 Hz episode_time); episode_time (the task layer's gait memory)
+    advances by dt per step and restarts at a reset."""
+    from rma.build import make_env
+    from rma.config import EnvConfig
 
     spec = _load("trot.yaml")
     compiled = rewardspec.compile(spec, "torch")
     names = [name for name, *_ in compiled.observation_layout]
     offsets = np.cumsum([0] + [size for _, size, *_ in compiled.observation_layout])
     at_sin, at_cos = offsets[names.index("clock_sin")], offsets[names.index("clock_cos")]
-    backend = make("torch_mujoco", spec, 2, seed=0)
-    try:
-        backend.reset()
-        commands = {"vel_x": torch.tensor([0.5, 0.8])}
-        dt = spec.control.dt
-        for k in range(6):
-            if k:
-                backend.step(torch.zeros(2, 12))
-            state = backend.state()
-            np.testing.assert_allclose(state["episode_time"].numpy(), k * dt, rtol=1e-6, atol=1e-7)
-            obs = compiled.observe(state, commands).numpy()
-            assert obs.shape == (2, compiled.observation_size) == (2, 45)
-            phase = 2.0 * math.pi * 2.0 * k * dt
-            np.testing.assert_allclose(obs[:, at_sin], math.sin(phase), atol=1e-5)
-            np.testing.assert_allclose(obs[:, at_cos], math.cos(phase), atol=1e-5)
-        backend.reset(env_ids=[0])
-        obs = compiled.observe(backend.state(), commands).numpy()
-        np.testing.assert_allclose(obs[:, at_sin], [0.0, math.sin(2.0 * math.pi * 2.0 * 5 * dt)], atol=1e-5)
-        np.testing.assert_allclose(obs[:, at_cos], [1.0, math.cos(2.0 * math.pi * 2.0 * 5 * dt)], atol=1e-5)
-    finally:
-        if hasattr(backend, "close"):
-            backend.close()
+    env = make_env("torch_mujoco", spec, compiled, 2, 0, "cpu", EnvConfig())  # no observation noise
+    dt = spec.control.dt
+    env.reset()
+    for k in range(6):
+        if k:
+            env.step(torch.zeros(2, 12))
+        np.testing.assert_allclose(env.state["episode_time"].numpy(), k * dt, rtol=1e-6, atol=1e-7)
+        obs = env.obs.numpy()
+        assert obs.shape == (2, compiled.observation_size) == (2, 45)
+        phase = 2.0 * math.pi * 2.0 * k * dt
+        np.testing.assert_allclose(obs[:, at_sin], math.sin(phase), atol=1e-5)
+        np.testing.assert_allclose(obs[:, at_cos], math.cos(phase), atol=1e-5)
+    env.reset()
+    np.testing.assert_allclose(env.obs.numpy()[:, [at_sin, at_cos]], [[0.0, 1.0]] * 2, atol=1e-5)

@@ -295,6 +295,16 @@ def test_reset_by_mask_only_touches_masked_envs(backend):
         assert fn._cache_size() == 1
 
 
+def test_backends_of_one_physics_share_their_compiled_programs(backend):
+    """Randomisation and init noise live in the data: another spec of the same physics reuses the programs."""
+    quiet = make("mjx", make_spec(randomization=Randomization()), N, seed=1)
+    for name in ("jit_step", "_jit_observe", "_jit_set_q", "_jit_apply_reset"):
+        assert getattr(quiet, name) is getattr(backend, name), name
+    assert quiet._jit_init is not backend._jit_init  # its own draws
+    quiet.step(np.zeros((N, 12), np.float32))
+    assert quiet.jit_step._cache_size() == 1
+
+
 def test_nonfinite_state_is_reported_not_reset(backend):
     backend.reset()
     st = backend.env_state

@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -45,13 +46,33 @@ def spec_path(tmp_path_factory):
     return str(path)
 
 
+class _Clock:
+    """A wall clock for the trainer that advances ``tick`` seconds per reading, whatever the machine's load, so a
+    ``--max-minutes`` run stops after a known number of iterations (each iteration reads it a handful of times)."""
+
+    def __init__(self, tick: float):
+        self.now, self.tick = time.time(), tick
+
+    def time(self) -> float:
+        self.now += self.tick
+        return self.now
+
+    perf_counter = time
+
+    def __getattr__(self, name):  # strftime and the rest: the real module's
+        return getattr(time, name)
+
+
 @pytest.fixture(scope="module")
 def timed_run(spec_path, tmp_path_factory):
-    """A run given --max-minutes and no --iterations (tiny networks and rollouts: ~10 ms an iteration)."""
-    torch.optim.Adam([torch.zeros(1, requires_grad=True)])  # torch's lazy imports out of the run's own clock
+    """A run given --max-minutes and no --iterations, on a clock of 5 ms per reading (tiny networks)."""
     run = tmp_path_factory.mktemp("timed") / "run"
-    metrics = train({"backend": "torch_mujoco", "spec": spec_path, "num_envs": 2, "seed": 1, "run_dir": str(run),
-                     "max_minutes": MAX_MINUTES}, TINY, quiet=True)
+    clock = _Clock(0.005)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("rma.train.time", clock)
+        mp.setattr("rma.runner.time", clock)
+        metrics = train({"backend": "torch_mujoco", "spec": spec_path, "num_envs": 2, "seed": 1,
+                         "run_dir": str(run), "max_minutes": MAX_MINUTES}, TINY, quiet=True)
     return str(run), metrics
 
 

@@ -73,8 +73,9 @@ def test_play_shows_four_envs_side_by_side_and_titles_its_plot(tmp_path):
         assert im.size == (200, 150) and im.n_frames == 6  # 5 steps + the initial pose
         frame = np.asarray(im.convert("RGB")).astype(int)
     tiles = [frame[r:r + 75, c:c + 100] for r in (0, 75) for c in (0, 100)]
-    for tile in tiles:  # every quadrant is a rendered scene with its own overlay box in the corner
-        assert (tile[:25, :40].max(-1) < 90).sum() > 100 and tile[40:].std() > 5
+    for tile in tiles:  # every quadrant is a rendered scene with its own overlay box in the corner: the box
+        # darkens most of the corner below 115 (~770 of 1000 px; without it ~125 are, the far floor's dark squares)
+        assert (tile[:25, :40].max(-1) < 115).sum() > 500 and tile[40:].std() > 5
     assert png.stat().st_size > 10000
 
 

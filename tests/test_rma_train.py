@@ -17,6 +17,7 @@ from rma.cli import main
 from rma.evaluate import evaluate
 from rma.models import StudentPolicy
 from rma.train import train
+from tests.a1_spec_blocks import CONTROL, quadruped_init
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -26,15 +27,8 @@ STAND = {
     "name": "rma_stand",
     "robot": "a1",
     "episode_s": 4.0,
-    "control": {"sim_dt": 0.005, "decimation": 4, "kp": 20.0, "kd": 0.5, "action_scale": 0.25},
-    "init": {
-        "base_quat": {"wxyz": [1.0, 0.0, 0.0, 0.0]},
-        "base_pos": [0.0, 0.0, "auto"],
-        "joints": {"FR_hip": -0.1, "FL_hip": 0.1, "RR_hip": -0.1, "RL_hip": 0.1, "FR_thigh": 0.8,
-                   "FL_thigh": 0.8, "RR_thigh": 1.0, "RL_thigh": 1.0, "FR_calf": -1.5, "FL_calf": -1.5,
-                   "RR_calf": -1.5, "RL_calf": -1.5},
-        "dof_pos_noise": 0.1,
-    },
+    "control": dict(CONTROL),
+    "init": quadruped_init(dof_pos_noise=0.1),
     "commands": {"vel_x": {"range": [0.0, 0.0]}},
     "rewards": {
         "upright": {"expr": "exp(-sum(square(projected_gravity.xy)) / 0.05)", "scale": 1.0},

@@ -279,6 +279,7 @@ def canonical_state(
     torques,
     actions,
     last_actions,
+    foot_force=None,
 ):
     """Every :data:`rewardspec.state.ENGINE_FIELDS` entry from the raw root/joint state (float32 in, same out).
 
@@ -287,7 +288,9 @@ def canonical_state(
     (The gait fields are the task layer's.)  ``foot_vel`` is the
     rigid-body velocity of the foot centre ``p`` (trunk frame):
     ``R (v_body + w_body x p + J(q) qd)``, with ``J(q) qd`` from
-    :func:`~rewardspec.robot.kinematics.foot_velocities_local`.
+    :func:`~rewardspec.robot.kinematics.foot_velocities_local`.  ``foot_pos_b`` is ``p`` itself;
+    ``foot_force`` ``(N, 4)`` is the engine's (its contact solution, not geometry) and passes through
+    (0 when None: a kinematic state without an engine).
     """
     n = base_pos.shape[0]
     legs = leg_points_local(xp, dof_pos, _THIGH_PTS, _CALF_PTS)  # (N, 4, P, 3): foot, knee, thigh.., calf..
@@ -332,6 +335,8 @@ def canonical_state(
         "foot_contact": _touching(xp, foot_height),
         "foot_height": foot_height,
         "foot_vel": foot_vel,
+        "foot_pos_b": feet,  # foot centres in the trunk frame (forward kinematics of dof_pos)
+        "foot_force": foot_height * 0.0 if foot_force is None else foot_force,  # the engine's, per foot
         "undesired_contacts": undesired,
         "terrain_level": terrain_geometry.level_at(xp, base_pos[:, 0], base_pos[:, 1], terrain),
         "height_interval": zero + terrain_geometry.height_interval(terrain),

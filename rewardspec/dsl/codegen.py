@@ -82,15 +82,17 @@ def comment(indent: str, text: str) -> list[str]:
 _BREAK_BEFORE = {"+", "-", "*", "/", "**", "<", "<=", ">", ">=", "==", "!=", "and", "or"}
 
 
-def fit(head: str, code: str, tail: str = "", indent: str = "") -> list[str]:
+def fit(head: str, code: str, tail: str = "", indent: str = "", room: int = 0) -> list[str]:
     """``head + code + tail`` as one line, or, when longer than :data:`LINE`, ``code`` in parentheses over lines.
 
     ``code`` is one generated expression; it is broken only between tokens
     (after ``(`` or ``,``, before an operator), inside the added parentheses,
     so its meaning never changes.  ``indent`` is the indent of ``head``.
+    ``room``: characters the one-line form would need besides (a caller's own
+    parentheses around ``code``): the lines are split unless they fit too.
     """
     line = head + code + tail
-    if len(line) <= LINE:
+    if len(line) + room <= LINE:
         return [line]
     tokens = [t for t in tokenize.generate_tokens(io.StringIO(code).readline)
               if t.type not in (tokenize.NEWLINE, tokenize.NL, tokenize.ENDMARKER)]

@@ -226,9 +226,10 @@ def _reward_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str, set[s
         code, prec, used = term_value(ir[name], target, boolean=False)
         needs |= used
         head = f"        {name_literal(name)}: {float_literal(scale)} * "
-        one_line = head + (f"({code})" if prec < PRECEDENCE["*"] + 1 else code) + ","
+        value = f"({code})" if prec < PRECEDENCE["*"] + 1 else code  # `scale * (a + b)`, never `scale * a + b`
         lines += comment("        ", describe(name, ir[name]))
-        lines += [one_line] if len(one_line) <= LINE else fit(head, code, ",", indent="        ")
+        one_line = head + value + ","  # else over lines, inside fit()'s parentheses (never one line without ours)
+        lines += [one_line] if len(one_line) <= LINE else fit(head, code, ",", "        ", room=len(value) - len(code))
     lines.append("    }")
     off = [n for n, t in spec.rewards.items() if t.scale == 0.0]
     lines += [f"    # {name_literal(n)[1:-1]}: scale 0, not computed" for n in off]

@@ -2,8 +2,8 @@
 
 Values are numpy float32, env batch first; hand them to ``jax.numpy.asarray``
 or ``torch.from_numpy``.  Quaternions are unit, ``projected_gravity`` is the
-gravity direction of that quaternion, contacts are 0/1, ``terrain_level`` is a
-whole number, so every spec expression sees values of the kind a backend gives.
+gravity direction of that quaternion, contacts are 0/1, foot forces are
+non-negative, ``terrain_level`` is a whole number, so every spec expression sees values of the kind a backend gives.
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ import numpy as np
 
 from rewardspec import state as schema
 
+_DRAWN_LAST = ("foot_pos_b", "foot_force")
+
 
 def random_state(num_envs: int, seed: int = 0) -> dict[str, np.ndarray]:
     """A dict with every :data:`rewardspec.state.FIELDS` entry, shape ``(num_envs, *shape)``, float32."""
@@ -19,7 +21,8 @@ def random_state(num_envs: int, seed: int = 0) -> dict[str, np.ndarray]:
     n = int(num_envs)
     out: dict[str, np.ndarray] = {}
     for name, f in schema.FIELDS.items():
-        out[name] = rng.normal(0.0, 1.0, (n, *f.shape))
+        if name not in _DRAWN_LAST:
+            out[name] = rng.normal(0.0, 1.0, (n, *f.shape))
     q = rng.normal(size=(n, 4))
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
     out["base_quat"] = q
@@ -30,6 +33,9 @@ def random_state(num_envs: int, seed: int = 0) -> dict[str, np.ndarray]:
     out["undesired_contacts"] = rng.integers(0, 4, n).astype(np.float64)
     out["terrain_level"] = rng.integers(0, 11, n).astype(np.float64)
     out["height_interval"] = np.full(n, 0.15)
+    # the fields added last draw last, so one seed keeps giving the older fields the same values
+    out["foot_pos_b"] = rng.normal(0.0, 0.3, (n, schema.NUM_LEGS, 3))  # m, trunk frame
+    out["foot_force"] = rng.uniform(0.0, 150.0, (n, schema.NUM_LEGS))  # normal forces, N
     return {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in out.items()}
 
 

@@ -224,6 +224,25 @@ def build_model(
     return build_spec(terrain, contacts=contacts, control=control, visual=visual).compile()
 
 
+FOOT_TOUCH_SENSORS: tuple[str, ...] = tuple(f"{leg}_touch" for leg in LEG_NAMES)
+"""Touch sensors of :func:`add_foot_touch_sensors`, leg order."""
+
+
+def add_foot_touch_sensors(spec: mujoco.MjSpec) -> None:
+    """Add one ``touch`` sensor per foot to ``spec``: the normal force of the foot's contacts (N).
+
+    Each reads a hidden site sphere of twice the foot radius around the foot centre, so it sums
+    ``mj_contactForce``'s normal component over every contact of the foot sphere (the foot body
+    has no other colliding geom); the value is that of the physics step's contact solution.
+    """
+    import mujoco
+
+    for name, body in zip(FOOT_TOUCH_SENSORS, FOOT_BODIES, strict=True):
+        site = spec.body(body).add_site(name=name, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[2 * FOOT_RADIUS, 0, 0])
+        site.group, site.rgba = 5, [0.0, 0.0, 0.0, 0.0]  # never drawn
+        spec.add_sensor(name=name, type=mujoco.mjtSensor.mjSENS_TOUCH, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=name)
+
+
 def _ids(model, obj, names) -> np.ndarray:
     import mujoco
 

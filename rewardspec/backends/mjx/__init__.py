@@ -19,5 +19,6 @@ __all__ = ["MjxBackend", "MjxCore", "MjxEnvState", "make"]
 
 
 def make(spec, num_envs: int, seed: int = 0, device=None, **options) -> MjxBackend:
-    """A batched MJX backend for ``spec``; ``options``: ``sampler``, ``solver_iterations``, ``ls_iterations``."""
+    """A batched MJX backend for ``spec``; ``options``: ``sampler``, ``solver_iterations``, ``ls_iterations``,
+    ``fast_compile`` (see :class:`MjxBackend`)."""
     return MjxBackend(spec, num_envs, seed=seed, device=device, **options)

@@ -1,10 +1,13 @@
 """The stateful MJX backend: the backend interface of ``docs/architecture.md`` §4 over the pure core.
 
 It holds one batched :class:`~rewardspec.backends.mjx.core.MjxEnvState` and the
-jitted core functions, compiled once per (num_envs, spec): ``reset(env_ids)``
-and the ``set_*_state`` calls go through a boolean mask, so different env ids
-never recompile.  ``state()`` returns JAX arrays (hand them to torch with
-``rewardspec.backends.to_torch``).  A trainer that wants one fused jit takes
+jitted core functions: ``reset(env_ids)`` and the ``set_*_state`` calls go through a
+boolean mask, so different env ids never recompile.  The step, observe, set and
+host-reset programs depend only on the physics (terrain, control, default pose,
+solver overrides, device), not on the spec's randomisation or init noise, so every
+backend of one physics in a process shares them (:func:`_physics_jits`): a second
+backend of the same shapes compiles only its own ``init``.  ``state()`` returns JAX
+arrays (hand them to torch with ``rewardspec.backends.to_torch``).  A trainer that wants one fused jit takes
 ``backend.functional()`` and ``backend.env_state`` instead.
 """
 
@@ -16,7 +19,33 @@ from rewardspec import limits
 from rewardspec.backends import BackendError, _common
 from rewardspec.backends.mjx import model as mjx_model
 from rewardspec.backends.mjx.core import MjxCore, MjxEnvState
+from rewardspec.robot import a1
 from rewardspec.state import NUM_JOINTS
+
+_JITS: dict = {}
+"""Physics key -> the jitted functions of :func:`_physics_jits` (the last :data:`_JITS_KEPT` keys)."""
+_JITS_KEPT = 4
+
+
+def _physics_jits(core: MjxCore, key: tuple, donate: tuple, options: dict | None) -> dict:
+    """The jitted ``step``, ``apply_reset``, ``set_q`` and ``observe`` of ``core``, shared by equal ``key``s.
+
+    ``key`` names everything these functions read (terrain, control, default pose, solver overrides,
+    device, env count, compiler ``options``); two cores with equal keys compute the same functions,
+    so the first one's compiled programs serve both.
+    """
+    import jax
+
+    if key not in _JITS:
+        while len(_JITS) >= _JITS_KEPT:
+            _JITS.pop(next(iter(_JITS)))  # the oldest
+        _JITS[key] = {
+            "step": jax.jit(core.step, donate_argnums=donate, compiler_options=options),
+            "apply_reset": jax.jit(core.apply_reset, donate_argnums=donate, compiler_options=options),
+            "set_q": jax.jit(core.set_q, donate_argnums=donate, compiler_options=options),
+            "observe": jax.jit(core.observe, compiler_options=options),
+        }
+    return _JITS[key]
 
 
 def resolve_device(device):
@@ -58,7 +87,10 @@ class MjxBackend:
         sampler: str = "auto",
         solver_iterations: int | None = None,
         ls_iterations: int | None = None,
+        fast_compile: bool = False,
     ):
+        """``fast_compile``: XLA backend optimisation level 0 for every program, about half the compile time
+        for slower programs and float32 rounding of its own (short checks: ``rewardspec consistency``)."""
         import jax
 
         try:
@@ -77,16 +109,19 @@ class MjxBackend:
         self.mj_model = mj_model
         self._rng = np.random.default_rng(seed)
         donate = (0,) if self.device.platform != "cpu" else ()  # CPU XLA cannot donate buffers
-        self.jit_step = jax.jit(self.core.step, donate_argnums=donate)
+        options = {"xla_backend_optimization_level": 0} if fast_compile else None
+        physics = (repr(spec.terrain), repr(spec.control), tuple(a1.default_dof_pos(spec.init).tolist()),
+                   solver_iterations, ls_iterations, str(self.device), self.num_envs, fast_compile)
+        jits = _physics_jits(self.core, physics, donate, options)
+        self.jit_step = jits["step"]
         """Pure ``(MjxEnvState, actions (N, 12)) -> (MjxEnvState, exploded (N,))``, jitted.
 
         Pass actions placed with ``jax.device_put(a, backend.device)`` (or DLPack from
         torch): an uncommitted array compiles a second executable."""
-        self._jit_init = jax.jit(self.core.init)
-        self._jit_apply_reset = jax.jit(self.core.apply_reset, donate_argnums=donate)
-        self._jit_reset = jax.jit(self.core.reset, donate_argnums=donate)
-        self._jit_set_q = jax.jit(self.core.set_q, donate_argnums=donate)
-        self._jit_observe = jax.jit(self.core.observe)
+        # these two draw with the spec's init noise and randomisation: this backend's own
+        self._jit_init = jax.jit(self.core.init, compiler_options=options)
+        self._jit_reset = jax.jit(self.core.reset, donate_argnums=donate, compiler_options=options)
+        self._jit_apply_reset, self._jit_set_q, self._jit_observe = jits["apply_reset"], jits["set_q"], jits["observe"]
         # the draw order of torch_mujoco (spawn rings, then reset: factors, init), so equal seeds draw equal states
         levels = _common.sample_spawn_levels(self._rng, spec.terrain, self.num_envs).astype(np.int32)
         key = jax.device_put(jax.random.PRNGKey(seed), self.device)

@@ -18,8 +18,9 @@ Randomised model fields (friction, trunk mass, CoM) are rebuilt per env from
 ``state.env_factors`` inside the vmapped step (:func:`model.randomized_model`),
 which is ``vmap`` over a batched model with ``in_axes`` on those fields.
 Motor strength and Kp/Kd factors are read from ``env_factors`` by the PD law.
-Derived fields (heights, contacts, levels) come from the shared closed-form
-formulas of :func:`rewardspec.backends._common.canonical_state` (the gait fields are
+``foot_force`` is read from the contact solution of the last ``mjx.step``
+(:func:`model.foot_forces`).  Derived fields (heights, contacts, levels) come
+from the shared closed-form formulas of :func:`rewardspec.backends._common.canonical_state` (the gait fields are
 the task layer's, :mod:`rewardspec.task.gait`).
 """
 
@@ -81,6 +82,7 @@ class MjxCore:
         self.control, self.terrain = spec.control, spec.terrain
         self.default_dof_pos = jnp.asarray(a1.default_dof_pos(spec.init), jnp.float32)
         self.data0 = mjx.make_data(mx, impl="jax")
+        self.pyramidal = int(mj_model.opt.cone) == 0  # mjCONE_PYRAMIDAL (the default) or elliptic
 
     # ------------------------------------------------------------------ per env
     def fresh(self, qpos, qvel, env_factors, spawn_level, rng):
@@ -217,6 +219,7 @@ class MjxCore:
             torques=state.torques,
             actions=state.actions,
             last_actions=state.last_actions,
+            foot_force=mjx_model.foot_forces(state.data, lay.foot_geoms, self.pyramidal),
         )
 
     def functional(self):

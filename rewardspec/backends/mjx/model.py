@@ -110,6 +110,37 @@ def randomized_model(mx: mjx.Model, lay: Layout, env_factors) -> mjx.Model:
     return mx.replace(geom_friction=friction, body_mass=mass, body_ipos=ipos)
 
 
+MAX_PYRAMID_EDGES = 10
+"""Most efc rows of one pyramidal contact (``2 * (condim - 1)`` for condim 6)."""
+
+
+def foot_forces(data, foot_geoms: np.ndarray, pyramidal: bool):
+    """``(N, 4)`` normal contact force on each foot geom in the solution of the last ``mjx.step`` (N).
+
+    What ``mj_contactForce`` returns as its first component, summed over the contacts involving the
+    foot: for a pyramidal cone the sum of the contact's ``2 * (condim - 1)`` pyramid edge forces (each
+    edge carries the normal force along with its friction share), for an elliptic one its first efc
+    row.  Contacts MJX left out of the solver (``efc_address < 0``) count 0.  ``data`` is batched.
+    """
+    import jax.numpy as jnp
+
+    con, efc = data._impl.contact, data._impl.efc_force  # C contacts, (N, nefc) constraint forces
+    n, c = efc.shape[0], con.dim.shape[-1]  # (the contact layout may be shared by every env: broadcast it)
+    adr = jnp.broadcast_to(con.efc_address, (n, c))  # first efc row of each contact
+    geom = jnp.broadcast_to(con.geom, (n, c, 2))
+    if pyramidal:
+        k = jnp.arange(MAX_PYRAMID_EDGES)
+        edges = jnp.where(con.dim == 1, 1, 2 * (con.dim - 1))  # efc rows per contact
+        idx = jnp.clip(adr[..., None] + k, 0, efc.shape[-1] - 1)  # (N, C, K) efc rows of each contact
+        rows = jnp.take_along_axis(efc[:, None, :], idx, axis=-1)
+        normal = jnp.where(k < edges[..., None], rows, 0.0).sum(-1)  # normal = sum of the pyramid edge forces
+    else:
+        normal = jnp.take_along_axis(efc, jnp.clip(adr, 0, efc.shape[-1] - 1), axis=-1)  # elliptic: the normal row
+    normal = jnp.where(adr >= 0, normal, 0.0)
+    on_foot = (geom[..., None, :] == jnp.asarray(foot_geoms)[:, None]).any(-1)  # (N, C, 4)
+    return (normal[..., None] * on_foot).sum(-2).astype(jnp.float32)
+
+
 def batched_model(mx: mjx.Model, lay: Layout, env_factors):
     """``(model, in_axes)``: ``mx`` with :data:`RANDOMIZED_FIELDS` batched over envs, for ``vmap(in_axes=...)``.
 

@@ -12,7 +12,8 @@ and derives every schema field with :func:`~rewardspec.backends._common.canonica
 torch tensors cached until the next ``step``/``reset``/``set_*`` (the gait fields are the
 task layer's, :mod:`rewardspec.task.gait`).
 
-PyBullet's own foot positions and contact forces stay available for checks:
+``foot_force`` is PyBullet's own: the normal forces of ``getContactPoints`` after the last
+``stepSimulation``, summed per foot.  PyBullet's own foot positions stay available for checks:
 :meth:`PyBulletBackend.engine_feet`.
 
 Cost: one client per env is simple and exact, but PyBullet allocates ~28 MiB
@@ -93,6 +94,7 @@ class PyBulletBackend:
         self._mj_order = None  # canonical -> MuJoCo qpos order, built on the first qpos() call
         # draw order (spawn levels, then per reset: factors, init state) as torch_mujoco: equal seeds, equal envs
         self._spawn = _common.sample_spawn_levels(self._rng, spec.terrain, n)
+        self._stepped = np.zeros(n, bool)  # envs stepped since their reset (else foot_force is 0)
         self._cache = None  # state() dict, until the next change
         self._raw = None  # (N, 13) raw PyBullet base states read since the last change
         self.reset()
@@ -168,6 +170,7 @@ class PyBulletBackend:
         self.set_dof_state(init.dof_pos, init.dof_vel, env_ids=ids)
         for buf in (self._torques, self._actions, self._last_actions):
             buf[ids] = 0.0
+        self._stepped[ids] = False  # Bullet still holds the last episode's contact points
 
     def step(self, actions):
         """Apply ``actions`` (N, 12) as PD targets around the default pose for ``decimation`` physics steps.
@@ -192,6 +195,7 @@ class PyBulletBackend:
         self._torques = np.clip(kp * (target - q_last) - kd * qd_last, -limit, limit)
         self._last_actions = self._actions
         self._actions = a
+        self._stepped[:] = True
         self._invalidate()
         self._raw = bases  # reused by state() unless an env is reset
         self._read_bases()  # every step: keeps base_quat's hemisphere continuous (see _read_bases)
@@ -237,6 +241,7 @@ class PyBulletBackend:
                 torques=self._torques,
                 actions=self._actions,
                 last_actions=self._last_actions,
+                foot_force=np.where(self._stepped[:, None], self._group.foot_forces(), 0.0),
             )
             self._cache = {  # fresh float32 copies: callers may write to them
                 k: self._torch.from_numpy(np.array(v, dtype=np.float32)).to(self.device) for k, v in fields.items()

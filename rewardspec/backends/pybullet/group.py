@@ -84,14 +84,20 @@ class Worlds:
     def engine_feet(self) -> tuple[np.ndarray, np.ndarray]:
         """PyBullet's foot sphere centres ``(n, 4, 3)`` and summed foot-terrain normal forces ``(n, 4)``."""
         n = len(self.worlds)
-        feet, force = np.empty((n, 4, 3)), np.zeros((n, 4))
+        feet = np.empty((n, 4, 3))
         for i, w in enumerate(self.worlds):
             links = w.p.getLinkStates(w.robot, w.feet, computeForwardKinematics=1, physicsClientId=w.cid)
             feet[i] = [s[4] for s in links]  # URDF link frame origin = foot sphere centre
+        return feet, self.foot_forces()
+
+    def foot_forces(self) -> np.ndarray:
+        """``(n, 4)`` foot-terrain normal forces of the last ``stepSimulation`` (N), summed per foot link."""
+        force = np.zeros((len(self.worlds), 4))
+        for i, w in enumerate(self.worlds):
             for c in w.p.getContactPoints(bodyA=w.robot, physicsClientId=w.cid):
                 if c[3] in w.feet:
-                    force[i, w.feet.index(c[3])] += c[9]
-        return feet, force
+                    force[i, w.feet.index(c[3])] += c[9]  # c[3]: the robot's link, c[9]: normal force
+        return force
 
     def close(self) -> None:
         """Disconnect every client."""
@@ -217,6 +223,10 @@ class WorkerWorlds:
         """See :meth:`Worlds.engine_feet`."""
         parts = self._all("engine_feet")
         return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+    def foot_forces(self) -> np.ndarray:
+        """See :meth:`Worlds.foot_forces`."""
+        return np.concatenate(self._all("foot_forces"))
 
     def close(self) -> None:
         """Stop the workers (their clients disconnect)."""

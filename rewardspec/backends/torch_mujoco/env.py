@@ -16,6 +16,9 @@ Design (fast and exact):
   solver warm-start within the step, which ``decimation`` separate calls lose.
 * Env factors live in per-env ``MjModel`` copies (friction, payload, CoM
   offset, PD gains); one shared model when the spec randomises none of them.
+* ``foot_force`` (the last physics step's contact solution) comes from one MuJoCo ``touch`` sensor
+  per foot (:func:`rewardspec.robot.a1.add_foot_touch_sensors`, ``mj_contactForce``'s normal
+  component summed over the foot's contacts), recorded by the same ``rollout`` call.
 * ``torques`` (the last physics step's) are recomputed from the state before
   that step with the same law; derived fields come from
   :func:`rewardspec.backends._common.canonical_state`, the code every backend uses
@@ -100,7 +103,9 @@ class TorchMujocoBackend:
         self._rng = np.random.default_rng(seed)
         self._control, self._terrain, self._rand = spec.control, spec.terrain, spec.randomization
 
-        m = a1.build_model(spec.control, spec.terrain)
+        mj_spec = a1.build_spec(spec.terrain, control=spec.control)
+        a1.add_foot_touch_sensors(mj_spec)
+        m = mj_spec.compile()
         if m.opt.integrator != mujoco.mjtIntegrator.mjINT_EULER:  # implicit ones would damp the PD's kd term
             raise BackendError("torch_mujoco: the A1 model must use the Euler integrator (explicit PD law)")
         self._model = m
@@ -127,6 +132,9 @@ class TorchMujocoBackend:
         self._qpos = self._state[:, off_q : off_q + m.nq]  # views into the batch state
         self._qvel = self._state[:, off_q + m.nq : off_q + m.nq + m.nv]
         self._ctrl = np.zeros((n, dec, m.nu))
+        self._sensors = np.zeros((n, dec, m.nsensordata))
+        self._touch = m.sensor_adr[[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, s) for s in a1.FOOT_TOUCH_SENSORS]]
+        self._foot_force = np.zeros((n, len(a1.FOOT_TOUCH_SENSORS)))
 
         self._nthread = _threads(n)
         self._rollout = rollout.Rollout(nthread=self._nthread)
@@ -232,7 +240,7 @@ class TorchMujocoBackend:
         self._write_root(ids, s.pos, s.quat, s.lin_vel, s.ang_vel)
         self._qpos[_rows_cols(ids, self._qi)] = s.dof_pos
         self._qvel[_rows_cols(ids, self._vi)] = s.dof_vel
-        for buf in (self._actions, self._last_actions, self._torques):
+        for buf in (self._actions, self._last_actions, self._torques, self._foot_force):
             buf[ids] = 0.0
 
     def set_root_state(self, pos, quat_wxyz, lin_vel_world, ang_vel_world, env_ids=None) -> None:
@@ -275,8 +283,10 @@ class TorchMujocoBackend:
         self._ctrl[:, :, self._ai] = target[:, None, :]  # PD targets, held for the policy step
         before_last = self._state.copy() if dec == 1 else None
         self._rollout.rollout(
-            self._step_models, self._datas, self._state, self._ctrl, nstep=dec, state=self._out, skip_checks=True
+            self._step_models, self._datas, self._state, self._ctrl, nstep=dec, state=self._out,
+            sensordata=self._sensors, skip_checks=True,
         )
+        self._foot_force[:] = self._sensors[:, -1, self._touch]  # touch sensors of the last physics step
         prev = before_last if dec == 1 else self._out[:, dec - 2]  # the state the last physics step started from
         o, nq = self._off_q, self._model.nq
         q, qd = prev[:, o : o + nq][:, self._qi], prev[:, o + nq :][:, self._vi]
@@ -309,6 +319,7 @@ class TorchMujocoBackend:
             torques=self._torques.astype(np.float32),
             actions=self._actions.astype(np.float32),
             last_actions=self._last_actions.astype(np.float32),
+            foot_force=self._foot_force.astype(np.float32),
         )
         out = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in out.items()}
         return out if self.device.type == "cpu" else {k: v.to(self.device) for k, v in out.items()}
