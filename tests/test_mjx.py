@@ -296,13 +296,17 @@ def test_reset_by_mask_only_touches_masked_envs(backend):
 
 
 def test_backends_of_one_physics_share_their_compiled_programs(backend):
-    """Randomisation and init noise live in the data: another spec of the same physics reuses the programs."""
-    quiet = make("mjx", make_spec(randomization=Randomization()), N, seed=1)
+    """A backend of the same spec reuses the compiled programs; one whose randomisation differs compiles its own
+    (a trivial randomisation steps one shared model, a real one a model batched by the env factors: sharing
+    them stepped one spec's physics with the other's model, seen as foot forces off by 0.6 %)."""
+    twin = make("mjx", backend.spec, N, seed=1)
     for name in ("jit_step", "_jit_observe", "_jit_set_q", "_jit_apply_reset"):
-        assert getattr(quiet, name) is getattr(backend, name), name
-    assert quiet._jit_init is not backend._jit_init  # its own draws
-    quiet.step(np.zeros((N, 12), np.float32))
-    assert quiet.jit_step._cache_size() == 1
+        assert getattr(twin, name) is getattr(backend, name), name
+    assert twin._jit_init is not backend._jit_init  # its own draws
+    twin.step(np.zeros((N, 12), np.float32))
+    assert twin.jit_step._cache_size() == 1
+    quiet = make("mjx", make_spec(randomization=Randomization()), N, seed=1)
+    assert quiet.jit_step is not backend.jit_step and quiet._jit_observe is not backend._jit_observe
 
 
 def test_nonfinite_state_is_reported_not_reset(backend):

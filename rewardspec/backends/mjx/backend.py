@@ -110,8 +110,11 @@ class MjxBackend:
         self._rng = np.random.default_rng(seed)
         donate = (0,) if self.device.platform != "cpu" else ()  # CPU XLA cannot donate buffers
         options = {"xla_backend_optimization_level": 0} if fast_compile else None
-        physics = (repr(spec.terrain), repr(spec.control), tuple(a1.default_dof_pos(spec.init).tolist()),
-                   solver_iterations, ls_iterations, str(self.device), self.num_envs, fast_compile)
+        # everything the shared programs close over: the model (terrain, control, solver), how env factors
+        # batch it (randomization: a trivial one shares one model), the default pose, the batch and device
+        physics = (repr(spec.terrain), repr(spec.control), repr(spec.randomization),
+                   tuple(a1.default_dof_pos(spec.init).tolist()), solver_iterations, ls_iterations, str(self.device),
+                   self.num_envs, fast_compile)
         jits = _physics_jits(self.core, physics, donate, options)
         self.jit_step = jits["step"]
         """Pure ``(MjxEnvState, actions (N, 12)) -> (MjxEnvState, exploded (N,))``, jitted.
