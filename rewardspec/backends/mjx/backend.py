@@ -3,8 +3,8 @@
 It holds one batched :class:`~rewardspec.backends.mjx.core.MjxEnvState` and the
 jitted core functions: ``reset(env_ids)`` and the ``set_*_state`` calls go through a
 boolean mask, so different env ids never recompile.  The step, observe, set and
-host-reset programs depend only on the physics (terrain, control, default pose,
-solver overrides, device), not on the spec's randomisation or init noise, so every
+host-reset programs depend only on the physics (terrain, control, randomisation ranges,
+default pose, solver overrides, device), not on the init noise, so every
 backend of one physics in a process shares them (:func:`_physics_jits`): a second
 backend of the same shapes compiles only its own ``init``.  ``state()`` returns JAX
 arrays (hand them to torch with ``rewardspec.backends.to_torch``).  A trainer that wants one fused jit takes
@@ -30,8 +30,8 @@ _JITS_KEPT = 4
 def _physics_jits(core: MjxCore, key: tuple, donate: tuple, options: dict | None) -> dict:
     """The jitted ``step``, ``apply_reset``, ``set_q`` and ``observe`` of ``core``, shared by equal ``key``s.
 
-    ``key`` names everything these functions read (terrain, control, default pose, solver overrides,
-    device, env count, compiler ``options``); two cores with equal keys compute the same functions,
+    ``key`` names everything these functions read (terrain, control, randomisation, default pose, solver
+    overrides, device, env count, compiler ``options``); two cores with equal keys compute the same functions,
     so the first one's compiled programs serve both.
     """
     import jax
