@@ -19,6 +19,7 @@ import math
 import torch
 
 from rewardspec.progress import Bar
+from rewardspec.task.episode import UNTILTED_DEG
 from rma import checkpoint
 from rma.build import load_spec, make_env
 from rma.config import from_dict, set_torch_threads
@@ -146,9 +147,9 @@ def table_rows(result: dict) -> list[tuple[str, str, str]]:
     """``(name, value, note)`` rows of the eval table: headline metrics, then ``reward/<term>`` episode sums."""
     rows = [(k, format_value(result.get(k)), EXPLAIN.get(k, "")) for k in TABLE_KEYS]
     axes = result.get("falls_by_axis", {})
+    untilted = f"within {UNTILTED_DEG:g} deg of the initial orientation"
     rows += [(f"falls/tipped_about_{a}" if a != "untilted" else "falls/untilted", str(n),
-              "within 30 deg of the initial orientation" if a == "untilted" else f"tipped about body {a}")
-             for a, n in axes.items()]
+              untilted if a == "untilted" else f"tipped about body {a}") for a, n in axes.items()]
     rows += [(f"falls/termination/{t}", str(n), "fired at the fall") for t, n in
              result.get("falls_by_termination", {}).items()]
     sums = SUMS_OVER.get(result.get("reward_terms_over", "ended"), "")
