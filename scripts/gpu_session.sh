@@ -7,7 +7,8 @@
 #                                        tarball a previous call returned at runs/<spec>-teacher.tgz, carry "runs")
 #   train:<spec>:<minutes>:<num_envs>:<run>  the same, warm-started (--init-from runs/<run>) in runs/<spec>-warm-teacher
 #   student:<spec>:<minutes>:<num_envs>  student run in runs/<spec>-student from the teacher's latest.pt
-#   eval:<spec>:<phase>                  rma eval, 1024 robots x 20 s, JSON into $OUT
+#   eval:<spec>:<phase>[:<cmd>=<value>]  rma eval, 1024 robots x 20 s, JSON into $OUT; the phase names the run dir
+#                                        runs/<spec>-<phase> (teacher, student, warm-teacher); a command pins it
 # Steps joined by '+' run at the same time on the one GPU (e.g. an ablation: "train:a:8:2048+train:b:8:2048");
 # their output is prefixed with the step.  $EXTRA is appended to every train/student command line.
 # Example: STEPS="bench:plain:8192 train:a1_flat_walk:5:8192 eval:a1_flat_walk:teacher" bash scripts/gpu_session.sh
@@ -51,7 +52,8 @@ run_step() {
       pack "$rd" "$OUT/$(basename "$rd").tgz" ;;
     eval)
       timeout 120 $RMA eval --checkpoint "runs/${spec}-${a}/checkpoints/latest.pt" --backend mjx --spec "specs/${spec}.yaml" \
-        --num-envs 1024 --seconds 20 --json "$OUT/eval_${spec}_${a}.json" 2>&1 | grep -v warp | tail -30 ;;
+        --num-envs 1024 --seconds 20 ${b:+--command "$b"} --json "$OUT/eval_${spec}_${a}${b:+_${b/=/-}}.json" 2>&1 \
+        | grep -v warp | tail -30 ;;
   esac
 }
 for group in ${STEPS:-bench:plain:8192}; do
