@@ -91,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="use a spec other than the one the checkpoint trained on (same observation layout)")
         if name == "eval":
             e.add_argument("--json", help="write the metrics here")
+            e.add_argument("--teacher-nominal", action="store_true",
+                           help="a teacher with z fixed at the nominal env factors of the spec it trained on "
+                                "(the same base policy, not adaptive: RMA's fixed-z baseline)")
         else:
             e.add_argument("--out", required=True, help="FILE.gif or FILE.mp4 (mp4 needs imageio with ffmpeg)")
             e.add_argument("--plot", help="also write a PNG of env 0's reward terms over the rollout")
@@ -215,7 +218,7 @@ def _run(argv: list[str] | None) -> int:
         if args.json and os.path.isdir(args.json):  # before the eval, not after it
             raise RMAError(f"--json {args.json}: is a directory; give a file name such as --json eval.json")
         result = evaluate(args.checkpoint, args.backend, args.spec, args.num_envs, args.seconds, device,
-                          args.seed, commands, args.spawn_level, args.allow_spec_change)
+                          args.seed, commands, args.spawn_level, args.allow_spec_change, args.teacher_nominal)
         print(format_table(result))
         if args.json:
             text, replaced = strict_json(result)  # jq and JSON.parse read it: NaN and inf are written as null

@@ -28,21 +28,47 @@ from rma.models import StudentPolicy
 
 
 class Policy:
-    """Deterministic actions from a checkpoint: the teacher reads env factors, the student only history."""
+    """Deterministic actions from a checkpoint: the teacher reads env factors, the student only history.
 
-    def __init__(self, ckpt: dict, device, path: str = "checkpoint"):
+    With ``nominal_factors`` (19 raw env factors) a teacher's z is fixed at those factors instead of
+    the env's true ones: the same base policy, not adaptive (``rma eval --teacher-nominal``)."""
+
+    def __init__(self, ckpt: dict, device, path: str = "checkpoint", nominal_factors=None):
         self.kind = ckpt["kind"]
         model, self.obs_norm, self.factor_norm, adaptation = checkpoint.build_policy(ckpt, device, path)
         self.model = model.eval()
         self.student = StudentPolicy(self.obs_norm, adaptation, self.model).eval() if adaptation else None
+        self.fixed_z = None
+        if nominal_factors is not None:
+            with torch.no_grad():
+                raw = torch.as_tensor(nominal_factors, dtype=torch.float32, device=device).reshape(1, -1)
+                self.fixed_z = self.model.latent(self.factor_norm(raw))
 
     @torch.no_grad()
     def __call__(self, env) -> torch.Tensor:
         """Actions for the env's current observation (and history / factors)."""
         if self.student is not None:
             return self.student(env.history)
-        z = self.model.latent(self.factor_norm(env.factors()))
-        return self.model.action_mean(self.obs_norm(env.obs), z)
+        obs = self.obs_norm(env.obs)
+        if self.fixed_z is not None:
+            return self.model.action_mean(obs, self.fixed_z.expand(obs.shape[0], -1))
+        return self.model.action_mean(obs, self.model.latent(self.factor_norm(env.factors())))
+
+
+def nominal_factors_of(ckpt: dict, path: str):
+    """The nominal env factors of the spec a teacher checkpoint trained on (its config's spec), for a fixed z."""
+    import os
+
+    from rewardspec.backends._common import nominal_env_factors
+
+    if ckpt["kind"] != "teacher":
+        raise RMAError(f"--teacher-nominal: {path} is a {ckpt['kind']} checkpoint; it needs a teacher")
+    trained_on = ckpt["config"].get("spec", "")
+    if not os.path.isfile(trained_on):
+        raise RMAError(f"--teacher-nominal: {path} trained on spec {trained_on!r}, which is not a file here "
+                       f"(its randomisation box gives the nominal factors)")
+    spec, _ = load_spec(trained_on)
+    return nominal_env_factors(spec.randomization, spec.terrain)
 
 
 def check_compatible(ckpt: dict, env, path: str) -> None:
@@ -68,14 +94,17 @@ def fix_commands(env, fixed: dict[str, float]) -> None:
 
 
 def prepare(ckpt_path: str, backend: str, spec_path: str, num_envs: int, device: str, seed: int,
-            commands: dict[str, float] | None = None, spawn_level: int = 0, allow_spec_change: bool = False):
+            commands: dict[str, float] | None = None, spawn_level: int = 0, allow_spec_change: bool = False,
+            teacher_nominal: bool = False):
     """Load checkpoint and spec, build the env (curriculum off, fixed spawn ring); returns ``(env, policy, ckpt)``.
 
     A spec other than the one the checkpoint trained on is refused unless ``allow_spec_change``
-    (then ``ckpt["spec_changed"]`` is True)."""
+    (then ``ckpt["spec_changed"]`` is True).  ``teacher_nominal``: the teacher's z is fixed at the
+    nominal factors of the spec it trained on (see :class:`Policy`)."""
     if str(device).startswith("cuda") and not torch.cuda.is_available():
         raise RMAError(f"--device {device}: no CUDA device visible to torch")
     ckpt = checkpoint.load(ckpt_path)
+    nominal = nominal_factors_of(ckpt, ckpt_path) if teacher_nominal else None
     cfg = from_dict(ckpt["config"])
     cfg.env.curriculum = False
     set_torch_threads(0, device)
@@ -91,17 +120,17 @@ def prepare(ckpt_path: str, backend: str, spec_path: str, num_envs: int, device:
         if not 0 <= spawn_level <= env.num_levels:
             raise RMAError(f"--spawn-level {spawn_level}: the terrain has levels 0..{env.num_levels}")
         env.write_spawn(torch.full((env.num_envs,), spawn_level, dtype=torch.long, device=env.device))
-    return env, Policy(ckpt, env.device, ckpt_path), ckpt
+    return env, Policy(ckpt, env.device, ckpt_path, nominal), ckpt
 
 
 def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024, seconds: float = 20.0,
              device: str = "cpu", seed: int = 0, commands: dict[str, float] | None = None,
-             spawn_level: int = 0, allow_spec_change: bool = False) -> dict:
+             spawn_level: int = 0, allow_spec_change: bool = False, teacher_nominal: bool = False) -> dict:
     """Roll the checkpoint's policy out for ``seconds``; returns the metrics dict of ``rma eval``."""
     if seconds <= 0:
         raise RMAError(f"--seconds {seconds}: must be > 0")
     env, policy, ckpt = prepare(ckpt_path, backend, spec_path, num_envs, device, seed, commands, spawn_level,
-                                allow_spec_change)
+                                allow_spec_change, teacher_nominal)
     env.reset()
     env.stats.reset()
     steps = max(1, int(math.ceil(seconds / env.dt)))
@@ -114,7 +143,8 @@ def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024,
                             running_sums=env.running_sums())
     result.update(env.stats.fall_causes_read())
     result.update(num_envs=env.num_envs, seconds=steps * env.dt, backend=backend, spec=spec_path,
-                  checkpoint=ckpt_path, kind=ckpt["kind"], iteration=int(ckpt["iteration"]),
+                  checkpoint=ckpt_path,
+                  kind=ckpt["kind"], teacher_nominal=teacher_nominal, iteration=int(ckpt["iteration"]),
                   commands=dict(commands or {}), spawn_level=spawn_level, spec_changed=ckpt["spec_changed"])
     return result
 

@@ -230,3 +230,22 @@ def test_an_observation_outside_the_vocabulary_is_refused(tmp_path):
     with pytest.raises(RMAError, match="observation 'clock' is 'sin") as info:
         observation_entries(spec, [("projected_gravity", 3, 1.0, 0.0), ("clock", 1, 1.0, 0.0)])
     assert "\n" not in str(info.value)
+
+
+def test_eval_teacher_nominal_is_the_exported_fixed_z_policy(runs, tmp_path, capsys):
+    """`rma eval --teacher-nominal` acts as the `--teacher-nominal` export does, and unlike the true-z teacher."""
+    box = {"friction": [0.5, 1.25], "payload": [0.0, 2.0], "motor_strength": [0.9, 1.3]}
+    spec = write_spec(tmp_path / "box.yaml", randomization=box)
+    out = str(tmp_path / "nominal")
+    export(runs["teacher"], "torchscript", out, teacher_nominal=True, spec_path=runs["spec"])
+    env, fixed, _ = prepare(runs["teacher"], "torch_mujoco", spec, 8, "cpu", 0, HOLD, allow_spec_change=True,
+                            teacher_nominal=True)
+    _, true_z, _ = prepare(runs["teacher"], "torch_mujoco", spec, 8, "cpu", 0, HOLD, allow_spec_change=True)
+    env.reset()
+    with torch.no_grad():
+        exported = torch.jit.load(os.path.join(out, "policy.pt"))(env.obs)
+    assert (fixed(env) - exported).abs().max() <= 1e-5  # z from the spec it trained on, not the eval's box
+    assert (fixed(env) - true_z(env)).abs().max() > 1e-4  # the box's factors differ from the nominal ones
+    err = one_line_error(capsys, ["eval", "--checkpoint", runs["student"], "--backend", "torch_mujoco", "--spec",
+                                  runs["spec"], "--num-envs", "2", "--teacher-nominal"])
+    assert "is a student checkpoint; it needs a teacher" in err

@@ -145,6 +145,20 @@ def sample_env_factors(rng: np.random.Generator, rand, terrain, n: int) -> np.nd
     return f
 
 
+def nominal_env_factors(rand, terrain) -> np.ndarray:
+    """The nominal RMA env factors ``(19,)`` float64: the centre of every range of :func:`sample_env_factors`."""
+    def mid(lo_hi):
+        return 0.5 * (lo_hi[0] + lo_hi[1])
+
+    f = np.empty(NUM_ENV_FACTORS)
+    f[FRICTION] = terrain.friction * mid(rand.friction)
+    f[PAYLOAD] = mid(rand.payload)
+    f[COM] = mid(rand.com_offset)
+    f[MOTOR_STRENGTH] = mid(rand.motor_strength)
+    f[KP_FACTOR], f[KD_FACTOR] = mid(rand.kp_factor), mid(rand.kd_factor)
+    return f
+
+
 def spawn_levels(levels, num_envs: int, terrain) -> np.ndarray:
     """``levels`` (numpy, list, torch or JAX) as the protocol's one storage type, int64 numpy ``(N,)``.
 

@@ -122,20 +122,7 @@ def _check_layout(ckpt: dict, spec, compiled, path: str):
 
 def _nominal_factors(spec) -> dict[str, float]:
     """The nominal env factors by name: the centre of every randomisation range (friction times the terrain's)."""
-    import numpy as np
-
-    from rewardspec.backends import _common as C
+    from rewardspec.backends._common import nominal_env_factors
     from rewardspec.state import ENV_FACTOR_NAMES
 
-    r = spec.randomization
-
-    def mid(lo_hi):
-        return 0.5 * (lo_hi[0] + lo_hi[1])
-
-    f = np.zeros(len(ENV_FACTOR_NAMES))  # layout of sample_env_factors
-    f[C.FRICTION] = spec.terrain.friction * mid(r.friction)
-    f[C.PAYLOAD] = mid(r.payload)
-    f[C.COM] = mid(r.com_offset)
-    f[C.MOTOR_STRENGTH] = mid(r.motor_strength)
-    f[C.KP_FACTOR], f[C.KD_FACTOR] = mid(r.kp_factor), mid(r.kd_factor)
-    return dict(zip(ENV_FACTOR_NAMES, f.tolist(), strict=True))
+    return dict(zip(ENV_FACTOR_NAMES, nominal_env_factors(spec.randomization, spec.terrain).tolist(), strict=True))
