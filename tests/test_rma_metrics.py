@@ -39,6 +39,20 @@ def test_fall_rate_is_falls_over_ended_episodes_and_none_without_any():
     assert stats.read(dt=0.02, has_command=False)["survival"] == 1.0
 
 
+def test_a_fused_rollout_records_which_envs_fell_at_any_of_its_steps():
+    """The fused driver hands a (T, N) rollout flattened step-major: survival is still per env."""
+    stats = EpisodeStats(4, TERMS, "cpu", episode_steps=100)
+    fell = torch.zeros(3, 4, dtype=torch.bool)
+    fell[0, 1] = fell[2, 1] = fell[1, 3] = True  # env 1 falls twice, env 3 once, over 3 steps
+    done = fell.clone()
+    done[2, 0] = True  # env 0 times out
+    stats.record_episodes(done.reshape(-1), fell.reshape(-1), (done & ~fell).reshape(-1), torch.ones(12),
+                          torch.full((12,), 10.0), torch.zeros(12, len(TERMS)))
+    m = stats.read(dt=0.02, has_command=False)
+    assert (m["episodes"], m["falls"], m["time_outs"]) == (4, 3, 1)
+    assert m["survival"] == pytest.approx(2 / 4)  # envs 1 and 3 fell
+
+
 def test_every_term_goes_to_the_csv_and_tensorboard_under_episode_reward(tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
