@@ -6,10 +6,10 @@ curriculum, env factors) is :mod:`rewardspec.task`; this module only drives it:
 * **step by step** (:class:`StepwiseDriver`): the task over torch, a backend call per operation —
   every backend, and MJX on the CPU;
 * **fused** (:class:`rma.fused.FusedDriver`): MJX on an accelerator, the whole policy step in one
-  jitted JAX call whose outputs reach torch by DLPack (and, for PPO, whole rollouts: see
-  :mod:`rma.fused`).
+  jitted JAX call whose outputs reach torch by DLPack (and, for PPO, whole rollouts: :meth:`RMAEnv.rollout`).
 
-Both yield the same :class:`~rewardspec.task.StepOut` fields (tested equal on MJX-on-CPU).  The
+Both yield the same :class:`~rewardspec.task.StepOut` fields, the per-term rewards included (tested
+equal on MJX-on-CPU); :mod:`rma.collect` collects PPO rollouts over either without asking which.  The
 env keeps the last ``history_len`` observations for the RMA student in a ring buffer that is
 filled only when ``history_len > 0`` (the teacher never reads it).
 """
@@ -20,10 +20,11 @@ from dataclasses import dataclass
 
 import torch
 
-from rewardspec.task import Task, episode_reset, episode_step
+from rewardspec.task import StepOut, Task, episode_reset, episode_step
 from rewardspec.task.engines import BackendEngine
 from rma.config import EnvConfig
 from rma.errors import RMAError
+from rma.fused import FusedDriver
 from rma.metrics import EpisodeStats
 
 
@@ -37,6 +38,7 @@ class Step:
     dones: torch.Tensor  # bool: episode ended (fall, time-out or non-finite)
     time_outs: torch.Tensor  # bool: ended by time-out only (bootstrapped by PPO)
     valid: torch.Tensor  # bool: reward, state and observation finite (invalid samples never reach PPO)
+    out: StepOut  # everything the task yielded for the step, the per-term rewards included
 
 
 def make_task(compiled, cfg: EnvConfig) -> Task:
@@ -114,8 +116,6 @@ class RMAEnv:
 
     def __init__(self, backend, compiled, cfg: EnvConfig, device="cpu", seed: int = 0, history_len: int = 0,
                  fused: bool | None = None):
-        from rma import fused as fused_mod
-
         self.backend, self.compiled, self.cfg = backend, compiled, cfg
         self.spec = compiled.spec
         self.device = torch.device(device)
@@ -127,9 +127,12 @@ class RMAEnv:
         tracked = self.spec.metrics["tracking"].expr if self.tracks else ""
         self.tracking_name = tracked.removeprefix("commands.")  # what the overlay calls it: "vel_z"
         self.obs_dim, self.obs_layout = self.task.obs_dim, self.task.obs_layout
-        self.fused = fused_mod.FusedDriver.supported(backend, self.device) if fused is None else bool(fused)
+        self.fused = FusedDriver.supported(backend, self.device) if fused is None else bool(fused)
         if self.fused:
-            self.driver = fused_mod.FusedDriver(backend, cfg, self.device, seed)
+            import rewardspec
+
+            jax_task = make_task(rewardspec.compile(backend.spec, target="jax"), cfg)
+            self.driver = FusedDriver(backend, jax_task, self.device, seed)
         else:
             self.driver = StepwiseDriver(backend, self.task, self.device, seed)
         self.factor_dim = int(backend.env_factors.shape[-1])
@@ -144,7 +147,7 @@ class RMAEnv:
         self.invalid_steps = torch.zeros((), device=self.device)  # env-steps masked (any non-finite cause)
         self.exploded_steps = torch.zeros((), device=self.device)  # of those, the engine's state exploded
         self.recorded_steps = 0  # env-steps recorded since the last read_nonfinite (a host count)
-        self.last_terms: dict[str, torch.Tensor] = {}
+        self.last_terms: dict[str, torch.Tensor] = {}  # the last step's scaled reward terms (N,) by name
         self.num_levels = self.task.num_levels
         self.obs: torch.Tensor | None = None  # the current observation (after the last step's resets)
         self.episode_length = torch.zeros(self.num_envs, device=self.device)
@@ -169,15 +172,29 @@ class RMAEnv:
             self._ring.mul_(~out.done[:, None, None])  # a new episode starts with an empty history
             self._push_history(out.obs)
         self._sync_task_views()
-        if out.terms is not None:
-            self.last_terms = {n: out.terms[:, i] for i, n in enumerate(self.term_names)}
-        return Step(out.obs, out.factors, out.reward, out.done, out.time_out, ~out.invalid)
+        return Step(out.obs, out.factors, out.reward, out.done, out.time_out, ~out.invalid, out)
 
-    def record(self, out) -> None:
-        """Accumulate one step's ``(N, ...)`` (or a rollout's ``(T, N, ...)``) episode metrics and non-finite counts."""
-        level, interval = out.level, out.height_interval
+    def rollout(self, params, num_steps: int, activation: str, clip: float) -> tuple[StepOut, dict]:
+        """``num_steps`` policy steps with the teacher inside one program (the fused driver only), recorded.
+
+        ``params`` from :func:`rma.fused.jax_policy_params`.  Returns ``(out, acted)`` of
+        :meth:`rma.fused.FusedDriver.rollout`; :attr:`obs` and :meth:`factors` are then the last step's.
+        (The observation history is not kept: the teacher, the one user, never reads it.)
+        """
+        if not self.fused:
+            raise RMAError("RMAEnv.rollout: whole rollouts need the fused driver (MJX on an accelerator)")
+        out, acted, self.obs, _ = self.driver.rollout(params, num_steps, activation, clip)
+        self.record(out)
+        self._sync_task_views()
+        return out, acted
+
+    def record(self, out: StepOut) -> None:
+        """Accumulate one step's ``(N, ...)`` (or a rollout's ``(T, N, ...)``) episode metrics and non-finite
+        counts, and keep the (last) step's per-term rewards as :attr:`last_terms`."""
+        level, interval, terms = out.level, out.height_interval, out.terms
         if level.dim() == 2:  # a rollout: the highest level of each env over its steps
-            level, interval = level.amax(0), interval.amax(0)
+            level, interval, terms = level.amax(0), interval.amax(0), terms[-1]
+        self.last_terms = {n: terms[:, i] for i, n in enumerate(self.term_names)}
         self.stats.record_step(out.speed.reshape(-1), out.track_error.reshape(-1) if self.tracks else None,
                                level, interval)
         t = len(self.term_names)

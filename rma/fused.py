@@ -3,7 +3,8 @@
 :class:`FusedDriver` runs :func:`rewardspec.task.episode_step` over ``jax.numpy`` and the pure MJX
 core (:class:`rewardspec.task.engines.MjxEngine`): physics, the compiled JAX reward and
 terminations, auto-reset, commands, curriculum and observation are one XLA program that takes
-the actions and returns one packed ``(N, K)`` buffer, handed to torch by DLPack (zero copy, no
+the actions and returns one packed ``(N, K)`` buffer (the :class:`rma.columns.Columns` layout, per-term
+rewards included), handed to torch by DLPack (zero copy, no
 host synchronisation).  The env-state carry is donated to the next call on accelerators.
 
 :meth:`FusedDriver.rollout` goes further for PPO: ``num_steps`` policy steps under ``lax.scan``
@@ -14,34 +15,14 @@ with the teacher's forward pass inside (weights from torch each iteration, see
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import torch
 
-from rewardspec.state import NUM_JOINTS
 from rewardspec.task import StepOut, episode_reset, episode_step
 from rewardspec.task.engines import MjxEngine
+from rma.columns import Columns, TaskView
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
-
-
-def _columns(task, factor_dim: int) -> list[tuple[str, int]]:
-    """The packed buffer's layout: (StepOut field or extra, width), in order."""
-    d, t, c = task.obs_dim, len(task.term_names), len(task.command_names)
-    return [("obs", d), ("factors", factor_dim), ("reward", 1), ("done", 1), ("time_out", 1), ("terminated", 1),
-            ("invalid", 1), ("exploded", 1), ("ep_reward", 1), ("ep_length", 1), ("ep_terms", t), ("speed", 1),
-            ("track_error", 1), ("level", 1), ("height_interval", 1), ("fall_cause", 4 + len(task.termination_names)),
-            ("episode_length", 1), ("commands", c)]
-
-
-_BOOLS = ("done", "time_out", "terminated", "invalid", "exploded")
-
-
-class TaskView(NamedTuple):
-    """The task-state entries the env exposes (torch views of the packed buffer)."""
-
-    episode_length: torch.Tensor
-    commands: torch.Tensor
 
 
 class FusedDriver:
@@ -54,20 +35,18 @@ class FusedDriver:
 
         return is_functional(backend) and torch.device(device).type != "cpu"
 
-    def __init__(self, backend, cfg, device, seed: int):
+    def __init__(self, backend, task, device, seed: int):
+        """``task``: the :class:`~rewardspec.task.Task` of the spec compiled for the ``jax`` target."""
         import jax
         import jax.numpy as jnp
 
-        import rewardspec
-        from rma.env import make_task
-
         self.backend, self.device = backend, torch.device(device)
         self.jax, self.jnp = jax, jnp
-        self.task = make_task(rewardspec.compile(backend.spec, target="jax"), cfg)
+        self.task = task
         self.engine = MjxEngine(backend.core)
         self.factor_dim = int(backend.env_factors.shape[-1])
-        self.columns = _columns(self.task, self.factor_dim)
-        self.width = sum(w for _, w in self.columns)
+        self.columns = Columns(task, self.factor_dim)  # a step's rows
+        self.acting = Columns(task, self.factor_dim, acting=True)  # a rollout's rows, the policy's blocks too
         self.num_envs = int(backend.num_envs)
         self._donate = backend.device.platform != "cpu"
         self._es = self._ts = None  # ours from reset() on: donated call after call
@@ -84,22 +63,14 @@ class FusedDriver:
         key, sub = self.jax.random.split(key)
         return key, self.jax.random.uniform(sub, (self.num_envs, self.task.num_uniforms), self.jnp.float32)
 
-    def _pack(self, out: StepOut, ts) -> object:
-        jnp = self.jnp
-        values = {**out._asdict(), "episode_length": ts.episode_length, "commands": ts.commands}
-        parts = []
-        for name, _ in self.columns:
-            v = values[name]
-            v = v.astype(jnp.float32) if name in _BOOLS else v
-            parts.append(v.reshape(self.num_envs, -1))
-        counts = jnp.concatenate([out.bad_terms, out.bad_obs_columns])
-        return jnp.concatenate(parts, axis=-1), counts
-
-    def _step_fn(self, es, ts, key, actions):
+    def _advance(self, es, ts, key, actions):
         key, u = self._uniform(key)
         es, ts, out = episode_step(self.task, self.jnp, self.engine, es, ts, actions, u)
-        packed, counts = self._pack(out, ts)
-        return es, ts, key, packed, counts
+        return es, ts, key, out
+
+    def _step_fn(self, es, ts, key, actions):
+        es, ts, key, out = self._advance(es, ts, key, actions)
+        return es, ts, key, self.columns.pack(self.jnp, out, ts), self.columns.pack_counts(self.jnp, out)
 
     def _reset_fn(self, es, key):
         key, u = self._uniform(key)
@@ -112,22 +83,6 @@ class FusedDriver:
 
     def _jax(self, t: torch.Tensor):
         return self.jax.dlpack.from_dlpack(t.detach().contiguous())
-
-    def unpack(self, packed: torch.Tensor, counts: torch.Tensor) -> tuple[StepOut, TaskView]:
-        """Torch views of a packed ``(..., N, K)`` buffer and its non-finite ``counts`` ``(..., T + D)``:
-        the :class:`StepOut` (bools re-made) and the :class:`TaskView` after each step."""
-        views, col = {}, 0
-        for name, width in self.columns:
-            v = packed[..., col:col + width]
-            col += width
-            if name in _BOOLS:
-                v = v[..., 0] > 0.5
-            elif width == 1 and name not in ("ep_terms", "commands"):
-                v = v[..., 0]
-            views[name] = v
-        view = TaskView(views.pop("episode_length"), views.pop("commands"))
-        t = len(self.task.term_names)
-        return StepOut(**views, terms=None, bad_terms=counts[..., :t], bad_obs_columns=counts[..., t:]), view
 
     def reset(self):
         """Every env fresh (from the backend's current state); ``(obs, factors)`` as torch views."""
@@ -146,7 +101,7 @@ class FusedDriver:
         self._es, self._ts, self._key, packed, counts = self._jit_step(self._es, self._ts, self._key,
                                                                        self._jax(actions.float()))
         self.backend.env_state = self._es
-        out, self._view = self.unpack(self._torch(packed), self._torch(counts))
+        out, self._view, _ = self.columns.unpack(self._torch(packed), self._torch(counts))
         self._factors, self._last_obs = out.factors, out.obs
         return out
 
@@ -204,8 +159,8 @@ class FusedDriver:
         """``num_steps`` policy steps with the teacher inside; returns torch views.
 
         ``params`` from :func:`jax_policy_params`; ``activation`` and the normalisers' ``clip`` are static.
-        Returns ``(out, extra, last_obs, last_factors)``:
-        ``out`` a :class:`StepOut` of ``(T, N, ...)`` views, ``extra`` a dict of ``actions``, ``log_prob``,
+        Returns ``(out, acted, last_obs, last_factors)``:
+        ``out`` a :class:`StepOut` of ``(T, N, ...)`` views, ``acted`` a dict of ``actions``, ``log_prob``,
         ``value``, ``mu`` ``(T, N, ...)`` computed inside the program.
         """
         fn = self._rollouts.get((num_steps, activation, clip))
@@ -217,16 +172,11 @@ class FusedDriver:
         carry = (self._es, self._ts, self._key, own(self._jax(self._last_obs)), own(self._jax(self._factors)))
         (self._es, self._ts, self._key, last_obs, last_factors), ys, counts = fn(carry, params)
         self.backend.env_state = self._es
-        ys, counts = self._torch(ys), self._torch(counts)
-        out, view = self.unpack(ys[..., :self.width], counts)
+        out, view, acted = self.acting.unpack(self._torch(ys), self._torch(counts))
         self._view = TaskView(view.episode_length[-1], view.commands[-1])  # after the rollout's last step
-        a = NUM_JOINTS
-        rest = ys[..., self.width:]
-        extra = {"actions": rest[..., :a], "log_prob": rest[..., a], "value": rest[..., a + 1],
-                 "mu": rest[..., a + 2:a + 2 + a]}
         last_obs, self._factors = self._torch(last_obs), self._torch(last_factors)
         self._last_obs = last_obs
-        return out, extra, last_obs, self._factors
+        return out, acted, last_obs, self._factors
 
     def _rollout_fn(self, carry, params, num_steps: int, activation: str, clip: float):
         jax, jnp = self.jax, self.jnp
@@ -239,17 +189,13 @@ class FusedDriver:
             eps = jax.random.normal(k_act, mean.shape, jnp.float32)
             actions = mean + std * eps  # a ~ N(mu, sigma)
             log_prob = jnp.sum(-0.5 * eps * eps - jnp.log(std) - _LOG_SQRT_2PI, axis=-1)  # log N(a; mu, sigma)
-            es, ts, key, packed, counts = self._step_fn(es, ts, key, actions)
-            out = self._unpack_jax(packed)
-            row = jnp.concatenate([packed, actions, log_prob[:, None], value[:, None], mean], axis=-1)
-            return (es, ts, key, out["obs"], out["factors"]), (row, counts)
+            es, ts, key, out = self._advance(es, ts, key, actions)
+            acted = {"actions": actions, "log_prob": log_prob, "value": value, "mu": mean}
+            rows = self.acting.pack(jnp, out, ts, acted)
+            return (es, ts, key, out.obs, out.factors), (rows, self.acting.pack_counts(jnp, out))
 
         carry, (ys, counts) = jax.lax.scan(one, carry, None, length=num_steps)
         return carry, ys, counts
-
-    def _unpack_jax(self, packed) -> dict:
-        d, f = self.task.obs_dim, self.factor_dim
-        return {"obs": packed[:, :d], "factors": packed[:, d:d + f]}
 
 
 def jax_policy_params(model, obs_norm, factor_norm) -> dict:

@@ -38,7 +38,7 @@ _CAMERA = {"distance": 1.6, "azimuth": 135.0, "elevation": -12.0}  # close enoug
 
 
 @dataclass
-class Rollout:
+class Recording:
     """What :func:`rollout` records: ``k`` shown envs, ``T`` policy steps (rows ``0..T`` are poses)."""
 
     qpos: np.ndarray  # (T+1, k, nq) MuJoCo qpos of the shown envs, initial pose first
@@ -52,7 +52,7 @@ class Rollout:
     dt: float
 
 
-def rollout(env, policy, steps: int, shown: int = 1) -> Rollout:
+def rollout(env, policy, steps: int, shown: int = 1) -> Recording:
     """Run ``steps`` policy steps, recording the first ``shown`` envs (poses, speed, command, reward)."""
     k = max(1, min(shown, env.num_envs))
 
@@ -75,7 +75,7 @@ def rollout(env, policy, steps: int, shown: int = 1) -> Rollout:
             terms.append(torch.stack([env.last_terms[n][0] for n in env.term_names]).cpu().numpy())
             dones.append(bool(step.dones[0]))
             bar.update()
-    return Rollout(
+    return Recording(
         qpos=np.stack(qpos), speed=np.stack(speed), command=np.stack(command) if env.tracks else None,
         reward=np.stack(reward), terms=np.stack(terms) if terms else np.zeros((0, len(env.term_names))),
         dones=np.array(dones, dtype=bool), term_names=list(env.term_names), command_name=env.tracking_name,
@@ -156,7 +156,7 @@ FULL = Look(samples=4, shadows=True, reflection=True)  # MuJoCo's defaults: what
 FAST = Look(samples=0, shadows=False, reflection=True)  # the default: the same picture for ~3x less work
 
 
-def render(spec, run: Rollout, width: int, height: int, every: int = 1, look: Look = FAST) -> list[np.ndarray]:
+def render(spec, run: Recording, width: int, height: int, every: int = 1, look: Look = FAST) -> list[np.ndarray]:
     """RGB frames (height, width, 3) of every ``every``-th pose: one tile per shown env, tracking camera, overlay.
 
     One model, one ``MjData`` and one ``mujoco.Renderer`` serve every frame; a pose costs a
@@ -207,7 +207,7 @@ def render(spec, run: Rollout, width: int, height: int, every: int = 1, look: Lo
     return frames
 
 
-def _overlay_lines(run: Rollout, t: int, env: int, shown: int) -> list[str]:
+def _overlay_lines(run: Recording, t: int, env: int, shown: int) -> list[str]:
     """The overlay text of pose ``t`` of shown env ``env``: time, forward speed, command, reward."""
     first = f"t {t * run.dt:5.2f} s" + (f"   env {env}" if shown > 1 else "")
     lines = [first, f"speed {run.speed[t, env]:+.2f} m/s"]
@@ -239,7 +239,7 @@ def write_video(path: str, frames: list[np.ndarray], fps: float) -> None:
                        "encoder); use a .gif") from None
 
 
-def plot_terms(path: str, run: Rollout, title: str = "", fmt: str = "png") -> None:
+def plot_terms(path: str, run: Recording, title: str = "", fmt: str = "png") -> None:
     """An image (``fmt``: png, svg or pdf) of env 0's reward terms (scaled, per second) over the rollout, titled;
     episode ends dashed.  User text is plain text (see :mod:`rma.curve`); the file is written atomically."""
     import matplotlib
@@ -278,7 +278,7 @@ def plot_title(spec_path: str, ckpt_path: str, backend: str) -> str:
 def record(ckpt_path: str, backend: str, spec_path: str, seconds: float = 5.0, num_envs: int = 1,
            device: str = "cpu", seed: int = 0, commands: dict | None = None, spawn_level: int = 0,
            allow_spec_change: bool = False):
-    """Build the env, reset it and roll the checkpoint out for ``seconds``; returns ``(env, Rollout)``."""
+    """Build the env, reset it and roll the checkpoint out for ``seconds``; returns ``(env, Recording)``."""
     if seconds <= 0:
         raise RMAError(f"--seconds {seconds}: must be > 0")
     gl.choose()  # MuJoCo reads MUJOCO_GL when the backend first imports it

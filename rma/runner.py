@@ -28,6 +28,7 @@ import torch
 
 from rewardspec.state import NUM_JOINTS
 from rma import checkpoint
+from rma.collect import make_collector
 from rma.config import TrainConfig, to_dict
 from rma.distributed import Dist, broadcast_module
 from rma.env import RMAEnv
@@ -177,56 +178,21 @@ class TeacherRunner(Loop):
         self.factor_norm = RunningNormalizer(env.factor_dim, clip=cfg.env.clip_obs).to(dev)
         self.ppo = PPO(self.model, cfg.ppo, env.num_envs, env.obs_dim, env.factor_dim, NUM_JOINTS, dev)
         self.steps_per_env = cfg.ppo.num_steps_per_env
-        self.obs: torch.Tensor | None = None
-        self.factors: torch.Tensor | None = None
+        self.collector = make_collector(env, self.model, self.obs_norm, self.factor_norm, self.steps_per_env,
+                                        cfg.model.activation)
 
     def collect(self) -> torch.Tensor:
         """Fill the PPO storage with one rollout and compute its returns; returns the reward sum (device)."""
-        env = self.env
-        if self.obs is None:
-            self.obs, self.factors = env.reset()
-        env.stats.reset()
+        self.env.stats.reset()
         self.ppo.storage.step = 0  # a new rollout (also when the last one was not used for an update)
         self.model.train()
         with torch.no_grad():
-            reward_sum = self._collect_fused() if env.fused else self._collect_stepwise()
-            self.ppo.compute_returns(*self._normalise(self.obs, self.factors, update=False))
-        return reward_sum
-
-    def _collect_stepwise(self) -> torch.Tensor:
-        """The rollout one env step at a time (every backend); returns the reward sum (a device scalar)."""
-        reward_sum = torch.zeros((), device=self.device)
-        for _ in range(self.steps_per_env):
-            obs_n, fac_n = self._normalise(self.obs, self.factors, update=True)
-            actions = self.ppo.act(obs_n, fac_n)
-            step = self.env.step(actions)
-            self.ppo.process_env_step(step.rewards, step.dones, step.time_outs, step.valid)
-            reward_sum += step.rewards.sum()
-            self.obs, self.factors = step.obs, step.factors
-        return reward_sum
-
-    def _collect_fused(self) -> torch.Tensor:
-        """The whole rollout as one JAX program with the policy inside (MJX on an accelerator).
-
-        The program acts with the normalisers frozen at the start of the iteration; they are
-        then updated with the rollout's observations (the same merged moments as per-step updates).
-        """
-        from rma.fused import jax_policy_params
-
-        env, cfg = self.env, self.cfg
-        params = jax_policy_params(self.model, self.obs_norm, self.factor_norm)
-        clip = float(self.obs_norm.clip if self.obs_norm.clip is not None else 1e30)
-        start_obs, start_factors = self.obs, self.factors
-        out, extra, self.obs, self.factors = env.driver.rollout(params, self.steps_per_env, cfg.model.activation, clip)
-        env.record(out)
-        obs = torch.cat([start_obs[None], out.obs[:-1]])  # x_t each action was taken from (after resets)
-        factors = torch.cat([start_factors[None], out.factors[:-1]])
-        obs_n, fac_n = self._normalise(obs, factors, update=False)
-        self._normalise(obs, factors, update=True)
-        sigma = self.model.std.detach().clamp_min(1e-3).expand_as(extra["mu"])
-        self.ppo.store_rollout(obs_n, fac_n, extra["actions"], extra["log_prob"], extra["value"], extra["mu"], sigma,
-                               out.reward, out.done, out.time_out, ~out.invalid)
-        return out.reward.sum()
+            r = self.collector.collect()
+            s = r.steps
+            self.ppo.store_rollout(r.obs, r.factors, r.actions, r.log_prob, r.value, r.mu, r.sigma, s.reward, s.done,
+                                   s.time_out, ~s.invalid)
+            self.ppo.compute_returns(r.last_obs, r.last_factors)
+        return s.reward.sum()
 
     def restore(self, ckpt: dict) -> None:
         """Continue from a teacher checkpoint (``--resume``)."""
@@ -251,12 +217,6 @@ class TeacherRunner(Loop):
         """Copies of both normalisers' state dicts (``obs``, ``factor``)."""
         return {"obs": {k: v.clone() for k, v in self.obs_norm.state_dict().items()},
                 "factor": {k: v.clone() for k, v in self.factor_norm.state_dict().items()}}
-
-    def _normalise(self, obs: torch.Tensor, factors: torch.Tensor, update: bool):
-        if update:
-            self.obs_norm.update(obs)
-            self.factor_norm.update(factors)
-        return self.obs_norm(obs), self.factor_norm(factors)
 
     def train_iteration(self) -> dict:
         """One rollout of ``num_steps_per_env`` steps, then the PPO update; returns the iteration's metrics."""

@@ -245,12 +245,12 @@ def _distinct(colors) -> float:
 
 def test_plot_colours_stay_distinct_for_24_terms(tmp_path, monkeypatch):
     from rma.curve import plot_curves
-    from rma.play import Rollout, plot_terms
+    from rma.play import Recording, plot_terms
     from rma.report import plot_breakdown
 
     names = [f"term_{i:02d}" for i in range(24)]
     steps = 20
-    run = Rollout(qpos=np.zeros((steps + 1, 1, 19)), speed=np.zeros((steps + 1, 1)), command=None,
+    run = Recording(qpos=np.zeros((steps + 1, 1, 19)), speed=np.zeros((steps + 1, 1)), command=None,
                   reward=np.zeros((steps + 1, 1)), terms=np.linspace(-1, 1, steps * 24).reshape(steps, 24),
                   dones=np.zeros(steps, bool), term_names=names, command_name="", dt=0.02)
     header = ["iteration", "steps", "wall_s"] + [f"Episode_Reward/{n}" for n in names]

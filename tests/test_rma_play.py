@@ -17,14 +17,14 @@ SPEC = os.path.join(ROOT, "specs", "plain.yaml")
 
 @pytest.fixture(scope="module")
 def pose():
-    """A 1-step rollout of the shipped policy on MuJoCo CPU: (env, Rollout)."""
+    """A 1-step rollout of the shipped policy on MuJoCo CPU: (env, Recording)."""
     from rma.play import record
 
     return record(CKPT, "torch_mujoco", SPEC, seconds=0.02)
 
 
 def _two_poses(run, dx):
-    """A Rollout of two poses: the first one, then the same shifted ``dx`` m along world x."""
+    """A Recording of two poses: the first one, then the same shifted ``dx`` m along world x."""
     q = run.qpos[:1]
     moved = q.copy()
     moved[0, 0, 0] += dx

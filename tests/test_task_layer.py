@@ -98,9 +98,9 @@ def test_fused_rollout_replays_step_by_step(twins):
     stepwise.driver.uniform = jax_uniform_source(5, N, stepwise.task.num_uniforms, "cpu")
     _close(obs_f, stepwise.reset()[0], "first obs")
     stepwise.driver.uniform = jax_uniform_source(fused.driver._key, N, stepwise.task.num_uniforms, "cpu", acting=True)
-    out, extra, last_obs, _ = fused.driver.rollout(jax_policy_params(model, norm_o, norm_f), 6, "elu", 100.0)
+    out, acted, last_obs, _ = fused.driver.rollout(jax_policy_params(model, norm_o, norm_f), 6, "elu", 100.0)
     for t in range(6):
-        s = stepwise.step(extra["actions"][t])
+        s = stepwise.step(acted["actions"][t])
         _close(out.obs[t], s.obs, f"rollout step {t} obs")
         _close(out.reward[t], s.rewards, f"rollout step {t} reward")
         assert torch.equal(out.done[t], s.dones)
