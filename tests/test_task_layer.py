@@ -1,5 +1,6 @@
-"""The task layer (rewardspec.task): the fused MJX collector equals the step-by-step path, the JAX policy
-equals torch's, and the episode rules (reward x dt, time-outs, non-finite samples) hold on both."""
+"""The task layer (rewardspec.task): the fused MJX collector equals the step-by-step path (per-term rewards
+included), the JAX policy equals torch's, and the episode rules (reward x dt, time-outs, non-finite samples)
+hold on both."""
 
 import math
 
@@ -9,6 +10,7 @@ import yaml
 
 from rewardspec.state import GAIT_FIELDS
 from rma.build import load_spec, make_env
+from rma.collect import FusedCollector, StepwiseCollector, make_collector
 from rma.config import EnvConfig, ModelConfig
 from rma.env import RMAEnv, make_task
 from rma.fused import jax_policy_params, policy_forward
@@ -73,6 +75,10 @@ def test_fused_step_equals_stepwise_on_mjx_cpu(twins):
         f, s = fused.step(a), stepwise.step(a)
         for name in ("obs", "factors", "rewards"):
             _close(getattr(f, name), getattr(s, name), f"step {t} {name}")
+        assert s.out.terms.shape == (N, len(stepwise.term_names)) and s.out.terms.abs().sum() > 0
+        _close(f.out.terms, s.out.terms, f"step {t} per-term rewards")
+        for name in stepwise.term_names:  # what play, eval and the report read
+            _close(fused.last_terms[name], stepwise.last_terms[name], f"step {t} last_terms[{name}]")
         assert torch.equal(f.dones, s.dones) and torch.equal(f.time_outs, s.time_outs), f"step {t}"
         assert torch.equal(f.valid, s.valid), f"step {t}"
         fs, ss = fused.state, stepwise.state  # the gait memory is the task's, carried alike on both paths
@@ -86,25 +92,43 @@ def test_fused_step_equals_stepwise_on_mjx_cpu(twins):
     assert mf == pytest.approx(ms, rel=1e-5)
 
 
+def _teacher(env):
+    model = ActorCritic(env.obs_dim, env.factor_dim, 12, ModelConfig(actor_hidden=(32,), critic_hidden=(32,),
+                                                                     encoder_hidden=(16,)))
+    return model, RunningNormalizer(env.obs_dim, clip=100.0), RunningNormalizer(env.factor_dim, clip=100.0)
+
+
 def test_fused_rollout_replays_step_by_step(twins):
-    """The whole-rollout program (policy inside) gives what the step path gives for its sampled actions."""
+    """The fused collector's rollout (policy inside one program) gives what the step path gives for its
+    sampled actions, per-term rewards included; both collectors' rollouts have one layout."""
     fused, stepwise = twins
-    model = ActorCritic(fused.obs_dim, fused.factor_dim, 12, ModelConfig(actor_hidden=(32,), critic_hidden=(32,),
-                                                                         encoder_hidden=(16,)))
-    norm_o, norm_f = RunningNormalizer(fused.obs_dim, clip=100.0), RunningNormalizer(19, clip=100.0)
+    model, norm_o, norm_f = _teacher(fused)
+    collector = make_collector(fused, model, norm_o, norm_f, 6)
+    assert isinstance(collector, FusedCollector)
     fused.driver._key = fused.driver.jax.random.PRNGKey(5)
-    obs_f, _ = fused.reset()
+    collector.obs, collector.factors = fused.reset()
     # the reset draws once without an action split: replay that draw with a plain source, then switch
     stepwise.driver.uniform = jax_uniform_source(5, N, stepwise.task.num_uniforms, "cpu")
-    _close(obs_f, stepwise.reset()[0], "first obs")
+    _close(collector.obs, stepwise.reset()[0], "first obs")
     stepwise.driver.uniform = jax_uniform_source(fused.driver._key, N, stepwise.task.num_uniforms, "cpu", acting=True)
-    out, acted, last_obs, _ = fused.driver.rollout(jax_policy_params(model, norm_o, norm_f), 6, "elu", 100.0)
+    run = collector.collect()
     for t in range(6):
-        s = stepwise.step(acted["actions"][t])
-        _close(out.obs[t], s.obs, f"rollout step {t} obs")
-        _close(out.reward[t], s.rewards, f"rollout step {t} reward")
-        assert torch.equal(out.done[t], s.dones)
-    _close(last_obs, s.obs, "last obs")
+        s = stepwise.step(run.actions[t])
+        _close(run.steps.obs[t], s.obs, f"rollout step {t} obs")
+        _close(run.steps.reward[t], s.rewards, f"rollout step {t} reward")
+        _close(run.steps.terms[t], s.out.terms, f"rollout step {t} per-term rewards")
+        assert torch.equal(run.steps.done[t], s.dones)
+    _close(collector.obs, s.obs, "last obs")
+    assert sorted(fused.last_terms) == sorted(fused.term_names)
+    _close(torch.stack([fused.last_terms[n] for n in fused.term_names], -1), run.steps.terms[-1], "last_terms")
+    # the step-by-step collector's rollout: the same fields, shapes and dtypes
+    twin = make_collector(stepwise, *_teacher(stepwise), 6)
+    assert isinstance(twin, StepwiseCollector)
+    other = twin.collect()
+    for name, value in vars(run).items():
+        leaves = zip(value, vars(other)[name], strict=True) if name == "steps" else [(value, vars(other)[name])]
+        for a, b in leaves:
+            assert (a.shape, a.dtype) == (b.shape, b.dtype), name
 
 
 def test_jax_policy_equals_torch():
