@@ -6,8 +6,8 @@ adaptation module ``phi`` learns ``z_hat`` from the last 50 observations and
 replaces ``mu``, so the student needs no privileged information.
 
 Pieces: :mod:`rma.env` (backend + compiled spec -> observations, rewards,
-terminations, curriculum), :mod:`rma.ppo`, :mod:`rma.models`,
-:mod:`rma.runner` (teacher loop), :mod:`rma.student`, :mod:`rma.evaluate`,
+terminations, curriculum), :mod:`rma.collect` (PPO rollouts over either driver), :mod:`rma.ppo`,
+:mod:`rma.models`, :mod:`rma.runner` (teacher loop), :mod:`rma.student`, :mod:`rma.evaluate`,
 :mod:`rma.play`, :mod:`rma.cli` (``rma train | eval | play``).
 """
 
