@@ -70,11 +70,12 @@ class EpisodeStats:
         self.window_climb = torch.maximum(self.window_climb, level * height_interval)
 
     def record_episodes(self, done, fell, timed_out, ep_reward, ep_length, ep_terms) -> None:
-        """Episodes ending this step: ``done``/``fell``/``timed_out`` are (N,) bools, sums are per env."""
+        """Episodes ending this step: ``done``/``fell``/``timed_out`` are (N,) bools, sums are per env
+        (or a rollout's, flattened from (T, N))."""
         d = done.float()
         self.ended += d.sum()
         self.falls += fell.float().sum()
-        self.env_fell |= fell.bool()
+        self.env_fell |= fell.bool().reshape(-1, self.num_envs).any(0)
         self.time_outs += timed_out.float().sum()
         self.ep_reward += (ep_reward * d).sum()
         self.ep_length += (ep_length * d).sum()
