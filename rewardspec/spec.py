@@ -3,8 +3,8 @@
 ``rewardspec.load(path)`` returns a :class:`Spec` whose sections are these
 dataclasses.  Backends read ``control``, ``init``, ``terrain`` and
 ``randomization``; the trainer reads ``commands`` and the compiled reward,
-termination, observation and metric functions.  All values are plain Python numbers/tuples (no arrays),
-so a Spec is cheap to copy, hash and print.
+termination, observation and metric functions.  All values are plain Python numbers/tuples (no arrays;
+``Spec.ir`` holds the checker's frozen IR nodes), so a Spec is cheap to copy, hash and print.
 """
 
 from __future__ import annotations
@@ -154,7 +154,12 @@ def default_metrics(commands) -> dict[str, str]:
 
 @dataclass(frozen=True)
 class Spec:
-    """A whole checked spec.  Produced by ``rewardspec.load``; consumed by ``compile``/backends."""
+    """A whole checked spec.  Produced by ``rewardspec.load``; consumed by ``compile``/backends.
+
+    ``ir`` is the typed IR the loader built while checking the expressions (a
+    :class:`rewardspec.dsl.spec_ir.SpecIR`), so that compiling does not check them again; None for a
+    Spec made by hand.  It takes no part in ``==`` and is left out of the spec's hashes.
+    """
 
     name: str
     robot: str
@@ -172,3 +177,4 @@ class Spec:
     notes: tuple[str, ...] = ()  # located remarks of the checker (e.g. a normalised quaternion), not errors
     observations: tuple[Observation, ...] = ()  # the policy observation, in order (the default when not declared)
     metrics: dict[str, Term] = field(default_factory=dict)  # forward_speed, tracking (defaults filled in)
+    ir: object = field(default=None, compare=False, repr=False)  # the loader's SpecIR; None when made by hand

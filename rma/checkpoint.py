@@ -120,13 +120,13 @@ def save(path: str, payload: dict) -> None:
 def spec_hash(spec) -> str:
     """SHA-256 (hex) of a checked spec's normalised content: every section after ``extends`` was merged (so the
     whole chain counts), expressions as the checker reads them; file names, positions and notes left out."""
-    from rewardspec.dsl.compiler import term_ir
     from rewardspec.dsl.ir import render
+    from rewardspec.dsl.spec_ir import spec_ir
 
     data = dataclasses.asdict(spec)
-    for key in ("source", "notes"):
+    for key in ("source", "notes", "ir"):
         data.pop(key, None)
-    ir = term_ir(spec)
+    ir = spec_ir(spec)
     for section in ("rewards", "terminations", "metrics"):
         for name, term in data[section].items():
             term.pop("where", None)

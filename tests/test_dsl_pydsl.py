@@ -21,8 +21,8 @@ from rewardspec.dsl import (
     term,
     termination,
 )
-from rewardspec.dsl.compiler import term_ir
 from rewardspec.dsl.randstate import random_commands, random_state
+from rewardspec.dsl.spec_ir import build_ir, spec_ir
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -82,10 +82,11 @@ def test_twin_has_the_same_sections(pair):
 
 def test_twin_builds_the_same_ir(pair):
     yaml_spec, py_spec = pair
-    a, b = term_ir(yaml_spec), term_ir(py_spec)
+    a, b = spec_ir(yaml_spec), spec_ir(py_spec)
     assert list(a["rewards"]) == list(b["rewards"]) and a == b
+    assert build_ir(yaml_spec) == a  # the loader's IR is the one the spec's expressions check to
     # and the IR is not trivially equal: a different expression differs
-    assert term_ir(yaml_spec)["rewards"]["lin_vel_x"] != term_ir(yaml_spec)["rewards"]["lin_vel_y"]
+    assert a["rewards"]["lin_vel_x"] != a["rewards"]["lin_vel_y"]
 
 
 @pytest.mark.parametrize("target", ["jax", "torch"])

@@ -20,9 +20,7 @@ from __future__ import annotations
 
 import linecache
 import math
-from dataclasses import replace
 
-from rewardspec.dsl.check import Scope, parse
 from rewardspec.dsl.codegen import (
     HELPERS,
     IMPORTS,
@@ -42,6 +40,7 @@ from rewardspec.dsl.codegen import (
 )
 from rewardspec.dsl.errors import SpecError, excerpt
 from rewardspec.dsl.ir import FieldRef, Node, walk
+from rewardspec.dsl.spec_ir import IR, spec_ir
 from rewardspec.spec import Spec
 
 
@@ -129,28 +128,6 @@ def _size(node: Node) -> int:
     return math.prod(node.t.shape)
 
 
-def term_ir(spec: Spec) -> dict[str, dict[str, Node]]:
-    """Typed IR of the spec (re-checked): ``{"rewards", "terminations", "observations", "metrics"}``, each by name.
-
-    Terminations are checked first, so that rewards, observations and
-    metrics can read them as ``terminations.NAME``.
-    """
-    base = Scope(params=dict(spec.params), commands=tuple(spec.commands), dt=spec.control.dt)
-    out: dict[str, dict[str, Node]] = {"terminations": {}, "rewards": {}, "observations": {}, "metrics": {}}
-    for name, term in spec.terminations.items():
-        scope = replace(base, params={**spec.params, **term.params})
-        out["terminations"][name] = parse(term.expr, scope, term.where, name, exact=False)
-    outer = replace(base, terminations=out["terminations"])
-    for name, term in spec.rewards.items():
-        scope = replace(outer, params={**spec.params, **term.params})
-        out["rewards"][name] = parse(term.expr, scope, term.where, name, exact=False)
-    for obs in spec.observations:
-        out["observations"][obs.name] = parse(obs.expr, outer, obs.where, f"observations.{obs.name}", exact=False)
-    for name, term in spec.metrics.items():
-        out["metrics"][name] = parse(term.expr, outer, term.where, f"metrics.{name}", exact=False)
-    return out
-
-
 def safe_label(text: str, limit: int = 64) -> str:
     """``text`` reduced to letters, digits and ``_ . + -`` (others become ``_``), for docstrings and file names."""
     out = "".join(c if (c.isascii() and c.isalnum()) or c in "_.+-" else "_" for c in str(text)[:limit])
@@ -172,13 +149,15 @@ def _check_names(spec: Spec):
             raise SpecError("", "compile", f"scale or clip {excerpt(value)!s} is not a finite number") from None
 
 
-def generate_source(spec: Spec, target: str) -> tuple[str, dict[str, frozenset]]:
+def generate_source(spec: Spec, target: str, ir: IR | None = None) -> tuple[str, dict[str, frozenset]]:
     """The generated module source of ``spec`` for ``target``, and the state fields read by
-    ``reward``/``terminations``, ``observe`` and ``metrics`` (keys ``reward``, ``observe``, ``metrics``)."""
+    ``reward``/``terminations``, ``observe`` and ``metrics`` (keys ``reward``, ``observe``, ``metrics``).
+
+    ``ir``: the spec's typed IR, by default :func:`~rewardspec.dsl.spec_ir.spec_ir` (the loader's)."""
     if target not in TARGETS:
         raise SpecError("", "compile", f"unknown target '{excerpt(target)}'; choose one of {', '.join(TARGETS)}")
     _check_names(spec)
-    ir = term_ir(spec)
+    ir = spec_ir(spec) if ir is None else ir
     blocks, needs = [], set()
     for section, prefix in (("rewards", "reward_"), ("terminations", "termination_")):
         for name in getattr(spec, section):  # spec order
@@ -316,10 +295,13 @@ def _metrics_fn(spec: Spec, ir: dict[str, Node], target: str) -> tuple[str, set[
 
 
 def compile_spec(spec: Spec, target: str = "jax") -> Compiled:
-    """Compile ``spec`` for ``target`` ("jax" | "torch"); the framework is imported here, not before."""
-    source, fields = generate_source(spec, target)
+    """Compile ``spec`` for ``target`` ("jax" | "torch"); the framework is imported here, not before.
+
+    The expressions are not checked again: the typed IR is the loader's (:mod:`rewardspec.dsl.spec_ir`)."""
+    ir = spec_ir(spec)
+    source, fields = generate_source(spec, target, ir)
     filename = f"<rewardspec {safe_label(spec.name)} {target}>"
     linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)  # readable tracebacks
     namespace: dict = {"__name__": f"rewardspec_generated_{target}"}
     exec(compile(source, filename, "exec"), namespace)  # noqa: S102 - source generated from checked IR only
-    return Compiled(spec, target, source, namespace, fields, term_ir(spec))
+    return Compiled(spec, target, source, namespace, fields, ir)

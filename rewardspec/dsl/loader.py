@@ -1,5 +1,8 @@
 """``load(path)``: read a YAML spec, resolve ``extends``, check everything, return a :class:`Spec`.
 
+The typed IR the checker builds on the way is kept on the spec (``Spec.ir``, see
+:mod:`rewardspec.dsl.spec_ir`): compiling it does not check the expressions again.
+
 ``extends: parent.yaml`` (relative to the file) loads the parent first; the
 child's mappings are merged key by key into the parent's (so a child can
 change one term's ``scale`` only), any other value replaces the parent's, and
@@ -43,6 +46,7 @@ from rewardspec.dsl.sections import (
     split_expression,
     unknown_keys,
 )
+from rewardspec.dsl.spec_ir import SpecIR, ir_inputs
 from rewardspec.dsl.yamlpos import PList, PMap, load_yaml
 from rewardspec.spec import (
     METRICS,
@@ -237,7 +241,8 @@ def build_spec(tree: PMap, path: str, errs: Collector | None = None) -> Spec:
     (with those already in ``errs``, e.g. unknown top-level keys) are raised
     together as one :class:`SpecError` whose ``errors`` lists them.  An
     expression that reads a param, command, termination or ``dt`` whose own
-    definition failed is not reported again (see :class:`FollowsError`).
+    definition failed is not reported again (see :class:`FollowsError`).  The Spec carries the typed
+    IR of its expressions (``Spec.ir``).
     """
     errs, notes = errs or Collector(), []
     for err in unknown_keys(tree, SECTIONS, "spec"):  # (load() has reported and dropped those of the files)
@@ -279,11 +284,11 @@ def build_spec(tree: PMap, path: str, errs: Collector | None = None) -> Spec:
     broken |= {f"commands.{n}" for n in command_tree if n not in commands}
     base = Scope(params=params, commands=tuple(commands), dt=control.dt, broken=frozenset(broken))
     term_tree = _section_or_empty(tree, "terminations", errs)
-    terms, term_ir = _terms(term_tree, "terminations", base, None, errs, notes)
+    terms, termination_ir = _terms(term_tree, "terminations", base, None, errs, notes)
     base = replace(base, broken=base.broken | {f"terminations.{n}" for n in term_tree if n not in terms})
     before = len(errs.found)
     reward_tree = _section_or_empty(tree, "rewards", errs)
-    rewards, _ = _terms(reward_tree, "rewards", base, term_ir, errs, notes)
+    rewards, reward_ir = _terms(reward_tree, "rewards", base, termination_ir, errs, notes)
     for tname in terms:
         if tname in reward_tree:
             errs.attempt(lambda t=tname: _fail(reward_tree.key_where[t], t, f"'{t}' names both a reward and a "
@@ -291,9 +296,9 @@ def build_spec(tree: PMap, path: str, errs: Collector | None = None) -> Spec:
     if not reward_tree and len(errs.found) == before:
         errs.attempt(lambda: _fail(tree.at("rewards") if "rewards" in tree else tree.where, "rewards",
                                    "a spec needs at least one reward term"))
-    outer = replace(base, terminations=term_ir)
-    observations = errs.attempt(lambda: _observations(tree, outer, errs, notes), ())
-    metrics = errs.attempt(lambda: _metrics(tree, outer, errs, notes), {})
+    outer = replace(base, terminations=termination_ir)
+    observations, observation_ir = errs.attempt(lambda: _observations(tree, outer, errs, notes), ((), {}))
+    metrics, metric_ir = errs.attempt(lambda: _metrics(tree, outer, errs, notes), ({}, {}))
     for obs in observations:  # an observed command is scaled in float32: scale x range within the bound
         command = commands.get(obs.expr.strip()[len("commands."):]) if obs.expr.strip().startswith("commands.") \
             else None
@@ -301,10 +306,13 @@ def build_spec(tree: PMap, path: str, errs: Collector | None = None) -> Spec:
         if too_big:
             errs.attempt(lambda o=obs, m=too_big: _fail(o.where, f"observations.{o.name}", f"scale x range: {m}"))
     errs.raise_any()
-    return Spec(name=name, robot=robot, control=control, init=init, commands=commands, rewards=rewards,
+    spec = Spec(name=name, robot=robot, control=control, init=init, commands=commands, rewards=rewards,
                 terminations=terms, terrain=terrain, randomization=rand, params=params, source=path,
                 episode_s=episode_s, reward_clip_min=clip, notes=tuple(notes), observations=observations,
                 metrics=metrics)
+    sections = {"terminations": termination_ir, "rewards": reward_ir, "observations": observation_ir,
+                "metrics": metric_ir}
+    return replace(spec, ir=SpecIR(sections, ir_inputs(spec)))  # what compile uses: checked once, here
 
 
 def _section_or_empty(tree: PMap, key: str, errs: Collector | None = None) -> PMap:
@@ -458,10 +466,14 @@ def _expr(body: PMap, name: str, scope: Scope, notes: list[str] | None = None):
     return node, expr, where
 
 
-def _observations(tree: PMap, scope: Scope, errs: Collector, notes: list[str]) -> tuple[Observation, ...]:
-    """``observations: policy: [{name, expr, scale, noise}, ...]``, or legged_gym's default layout."""
+def _observations(tree: PMap, scope: Scope, errs: Collector, notes: list[str]):
+    """``observations: policy: [{name, expr, scale, noise}, ...]``, or legged_gym's default layout.
+
+    Returns the entries and their typed IR by name."""
     if "observations" not in tree:
-        return default_observations(scope.commands)
+        defaults = default_observations(scope.commands)
+        return defaults, {o.name: parse(o.expr, scope, tree.where, f"observations.{o.name}", exact=False)
+                          for o in defaults}
     section = _section(tree, "observations")
     check_keys(section, ("policy",), "observations")
     if "policy" not in section:
@@ -470,15 +482,17 @@ def _observations(tree: PMap, scope: Scope, errs: Collector, notes: list[str]) -
     if not isinstance(entries, PList) or not entries:
         raise SpecError(section.at("policy"), "observations.policy",
                         "expected a list of entries {name, expr, scale, noise}, at least one")
-    out, seen = [], {}
+    out, ir, seen = [], {}, {}
     for i, entry in enumerate(entries):
-        obs = errs.attempt(lambda e=entry, i=i: _observation(e, entries.at(i), scope, seen, notes))
-        if obs is not None:
-            out.append(obs)
-    return tuple(out)
+        checked = errs.attempt(lambda e=entry, i=i: _observation(e, entries.at(i), scope, seen, notes))
+        if checked is not None:
+            out.append(checked[0])
+            ir[checked[0].name] = checked[1]
+    return tuple(out), ir
 
 
-def _observation(entry, where: str, scope: Scope, seen: dict, notes: list[str]) -> Observation:
+def _observation(entry, where: str, scope: Scope, seen: dict, notes: list[str]):
+    """One entry of ``observations.policy``: the :class:`Observation` and its typed IR."""
     body = expect_map(entry, where, "observations.policy")
     check_keys(body, ("name", "expr", "scale", "noise", "doc"), "observations.policy")
     for key in ("name", "expr"):
@@ -498,14 +512,16 @@ def _observation(entry, where: str, scope: Scope, seen: dict, notes: list[str]) 
         if limits.magnitude_problem(value):
             raise SpecError(body.at(key), ctx, limits.magnitude_problem(value))
     node, expr, where = _expr(body, name, scope, notes)
-    return Observation(name=name, expr=expr, scale=scale, noise=noise, where=where)
+    return Observation(name=name, expr=expr, scale=scale, noise=noise, where=where), node
 
 
-def _metrics(tree: PMap, scope: Scope, errs: Collector, notes: list[str]) -> dict[str, Term]:
-    """``metrics: {forward_speed, tracking}``: per-env float scalars; defaults from :func:`default_metrics`."""
+def _metrics(tree: PMap, scope: Scope, errs: Collector, notes: list[str]):
+    """``metrics: {forward_speed, tracking}``: per-env float scalars; defaults from :func:`default_metrics`.
+
+    Returns the terms and their typed IR, each by name."""
     section = _section(tree, "metrics")
     check_keys(section, METRICS, "metrics")
-    out = {}
+    out, ir = {}, {}
     defaults = default_metrics(scope.commands)
     for name in METRICS:
         if name in section:
@@ -522,12 +538,12 @@ def _metrics(tree: PMap, scope: Scope, errs: Collector, notes: list[str]) -> dic
         def one(name=name, body=body):
             node, expr, where = _expr(body, f"metrics.{name}", scope, notes)
             _check_result(node, "metric", where, f"metrics.{name}")
-            return Term(name=name, expr=expr, where=where)
+            return Term(name=name, expr=expr, where=where), node
 
-        term = errs.attempt(one)
-        if term is not None:
-            out[name] = term
-    return out
+        checked = errs.attempt(one)
+        if checked is not None:
+            out[name], ir[name] = checked
+    return out, ir
 
 
 def _walk_params(node):

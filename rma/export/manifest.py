@@ -88,7 +88,8 @@ def spec_sha256(spec) -> str:
     """SHA-256 of the loaded spec (``extends`` resolved), without where it was read from.
 
     The canonical form is the :class:`rewardspec.spec.Spec` as sorted JSON, less ``source``,
-    ``where`` and ``notes``: any change of meaning changes it, moving or re-indenting the file does not.
+    ``where`` and ``notes`` (and the checker's ``ir``, derived from the rest): any change of meaning
+    changes it, moving or re-indenting the file does not.
     """
     def strip(value):  # drop the location fields, recursively
         if isinstance(value, dict):
@@ -97,7 +98,9 @@ def spec_sha256(spec) -> str:
             return [strip(v) for v in value]
         return value
 
-    text = json.dumps(strip(dataclasses.asdict(spec)), sort_keys=True, default=str)
+    data = dataclasses.asdict(spec)
+    data.pop("ir", None)
+    text = json.dumps(strip(data), sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
