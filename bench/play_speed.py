@@ -70,7 +70,7 @@ def old_render(spec, run, width: int, height: int, every: int = 1) -> list[np.nd
     gl.choose()
     import mujoco
 
-    from rewardspec.robot import TRUNK_BODY
+    from rewardspec.robot.urdf import TRUNK_BODY
 
     model = play.scene_model(spec)
     k = run.qpos.shape[1]

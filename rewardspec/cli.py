@@ -12,6 +12,8 @@ import argparse
 import os
 import sys
 
+from rewardspec.console import guard
+
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rewardspec", description="Check and compile locomotion reward specs.")
@@ -33,7 +35,7 @@ def main(argv=None) -> int:
     if argv and argv[0] == "consistency":  # owned by the backends: its own flags, parsed there
         from rewardspec import consistency
 
-        return _guard(lambda: consistency.main(argv[1:]))
+        return guard(lambda: consistency.main(argv[1:]))
     args = _parser().parse_args(argv)
     if args.cmd is None:
         _parser().print_help(sys.stderr)
@@ -44,27 +46,8 @@ def main(argv=None) -> int:
         print(describe())
         return 0
     if args.cmd == "check":
-        return _guard(lambda: _check(args.specs))
-    return _guard(lambda: _compile(args.spec, args.target, args.emit))
-
-
-def _guard(fn) -> int:
-    from rewardspec.dsl.errors import SpecError
-
-    try:
-        rc = fn()
-        return 0 if rc is None else int(rc)
-    except SpecError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:  # one line, never a traceback (REWARDSPEC_DEBUG=1 shows it)
-        if os.environ.get("REWARDSPEC_DEBUG"):
-            raise
-        print(f"error: {type(exc).__name__}: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 1
+        return guard(lambda: _check(args.specs))
+    return guard(lambda: _compile(args.spec, args.target, args.emit))
 
 
 def _check(paths) -> int:

@@ -38,6 +38,7 @@ import numpy as np
 
 from rewardspec import state as schema
 from rewardspec.backends import BACKENDS
+from rewardspec.console import guard
 from rewardspec.progress import Bar
 from rewardspec.task.gait import advance_gait, gait_fields, gait_reset
 
@@ -462,6 +463,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from rewardspec.cli import _guard
-
-    sys.exit(_guard(lambda: main(sys.argv[1:])))
+    sys.exit(guard(lambda: main(sys.argv[1:])))

@@ -14,6 +14,8 @@ so that a typo is an error, not a hang or an out-of-memory kill.
 
 from __future__ import annotations
 
+from rewardspec.robot.urdf import TRUNK_BODY, urdf
+
 # section -> key -> rule: "positive" (> 0), "nonneg" (>= 0), "whole" (an integer >= 1)
 CONTROL = {"sim_dt": "positive", "decimation": "whole", "kp": "positive", "kd": "nonneg", "action_scale": "positive",
            "clip_actions": "positive", "torque_limit": "positive", "solver_iterations": "whole",
@@ -161,9 +163,7 @@ def _range_products(control, terrain, randomization) -> list[tuple[str, str]]:
 
 def _robot_problems(randomization) -> list[tuple[str, str]]:
     """Limits that depend on the robot: the payload may not make the trunk massless."""
-    from rewardspec.robot import a1
-
-    trunk_mass = a1.urdf().links[a1.TRUNK_BODY].mass
+    trunk_mass = urdf().links[TRUNK_BODY].mass
     if trunk_mass + randomization.payload[0] <= 0:
         return [("randomization.payload", f"{randomization.payload} would make the trunk mass ({trunk_mass} kg) <= 0")]
     return []

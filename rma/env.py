@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import torch
 
+import rewardspec
 from rewardspec.task import Task, episode_reset, episode_step
 from rewardspec.task.engines import BackendEngine
 from rma.config import EnvConfig
@@ -109,7 +110,9 @@ class RMAEnv:
     """Vectorised env over ``backend`` (``rewardspec.backends.make``) and ``compiled`` (torch target).
 
     ``history_len`` > 0 keeps that many observations for the student (:attr:`history`);
-    ``fused`` picks the driver (default: fused for MJX on an accelerator).
+    ``fused`` picks the driver (default: fused for MJX on an accelerator).  The env and its driver
+    share one :class:`~rewardspec.task.Task` (:attr:`task`): over ``compiled`` step by step, over the
+    spec's JAX target when fused.
     """
 
     def __init__(self, backend, compiled, cfg: EnvConfig, device="cpu", seed: int = 0, history_len: int = 0,
@@ -120,18 +123,19 @@ class RMAEnv:
         self.spec = compiled.spec
         self.device = torch.device(device)
         self.num_envs = int(backend.num_envs)
-        self.task = make_task(compiled, cfg)
+        self.fused = fused_mod.FusedDriver.supported(backend, self.device) if fused is None else bool(fused)
+        if self.fused:  # the one Task of the fused path is over the spec's JAX target, compiled here once
+            self.task = make_task(rewardspec.compile(self.spec, target="jax"), cfg)
+            self.driver = fused_mod.FusedDriver(backend, self.task, self.device, seed)
+        else:
+            self.task = make_task(compiled, cfg)
+            self.driver = StepwiseDriver(backend, self.task, self.device, seed)
         self.dt = self.task.dt
         self.command_names, self.term_names = self.task.command_names, self.task.term_names
         self.tracks, self.curriculum = self.task.tracks, self.task.curriculum
         tracked = self.spec.metrics["tracking"].expr if self.tracks else ""
         self.tracking_name = tracked.removeprefix("commands.")  # what the overlay calls it: "vel_z"
         self.obs_dim, self.obs_layout = self.task.obs_dim, self.task.obs_layout
-        self.fused = fused_mod.FusedDriver.supported(backend, self.device) if fused is None else bool(fused)
-        if self.fused:
-            self.driver = fused_mod.FusedDriver(backend, cfg, self.device, seed)
-        else:
-            self.driver = StepwiseDriver(backend, self.task, self.device, seed)
         self.factor_dim = int(backend.env_factors.shape[-1])
         self.stats = EpisodeStats(self.num_envs, self.term_names, self.device,
                                   episode_steps=int(self.task.max_episode_length),
@@ -259,9 +263,7 @@ class RMAEnv:
         """Hold command ``name`` at ``value`` in every episode (eval); call before :meth:`reset`."""
         if name not in self.command_names:
             raise RMAError(f"--command {name}: the spec's commands are {', '.join(self.command_names) or 'none'}")
-        i = self.command_names.index(name)
-        for task in {id(t): t for t in (self.task, self.driver.task)}.values():
-            task.command_ranges[i] = (float(value), float(value))
+        self.task.command_ranges[self.command_names.index(name)] = (float(value), float(value))
 
     def rng_state(self):
         """The env's RNG state (commands, noise, curriculum draws) for checkpoints."""

@@ -54,16 +54,16 @@ class FusedDriver:
 
         return is_functional(backend) and torch.device(device).type != "cpu"
 
-    def __init__(self, backend, cfg, device, seed: int):
+    def __init__(self, backend, task, device, seed: int):
+        """``task``: the :class:`~rewardspec.task.Task` of ``backend.spec`` over its JAX target."""
         import jax
         import jax.numpy as jnp
 
-        import rewardspec
-        from rma.env import make_task
-
         self.backend, self.device = backend, torch.device(device)
         self.jax, self.jnp = jax, jnp
-        self.task = make_task(rewardspec.compile(backend.spec, target="jax"), cfg)
+        if task.compiled.target != "jax":
+            raise ValueError(f"the fused driver runs a task over the JAX target, got {task.compiled.target!r}")
+        self.task = task
         self.engine = MjxEngine(backend.core)
         self.factor_dim = int(backend.env_factors.shape[-1])
         self.columns = _columns(self.task, self.factor_dim)

@@ -169,7 +169,7 @@ def render(spec, run: Rollout, width: int, height: int, every: int = 1, look: Lo
     gl.choose()  # before mujoco is imported here
     import mujoco
 
-    from rewardspec.robot import TRUNK_BODY
+    from rewardspec.robot.urdf import TRUNK_BODY
 
     model = scene_model(spec)
     if run.qpos.shape[-1] != model.nq:

@@ -1,51 +1,8 @@
-"""The Unitree A1 robot shared by every backend: URDF data, MuJoCo model builder, kinematics."""
+"""The Unitree A1 robot shared by every backend, one module per role.
 
-from rewardspec.robot.a1 import (
-    ACTUATOR_NAMES,
-    CALF_BODIES,
-    CANONICAL_JOINT,
-    FOOT_BODIES,
-    FOOT_GEOMS,
-    FOOT_RADIUS,
-    JOINT_NAMES_MJ,
-    MJ_JOINT,
-    ROOT_JOINT,
-    THIGH_BODIES,
-    TRUNK_BODY,
-    actuator_indices,
-    build_model,
-    build_spec,
-    default_dof_pos,
-    initial_base_z,
-    qpos_indices,
-    qvel_indices,
-    root_adr,
-    standing_height,
-    urdf,
-    urdf_path,
-)
-
-__all__ = [
-    "ACTUATOR_NAMES",
-    "CALF_BODIES",
-    "CANONICAL_JOINT",
-    "FOOT_BODIES",
-    "FOOT_GEOMS",
-    "FOOT_RADIUS",
-    "JOINT_NAMES_MJ",
-    "MJ_JOINT",
-    "ROOT_JOINT",
-    "THIGH_BODIES",
-    "TRUNK_BODY",
-    "actuator_indices",
-    "build_model",
-    "build_spec",
-    "default_dof_pos",
-    "initial_base_z",
-    "qpos_indices",
-    "qvel_indices",
-    "root_adr",
-    "standing_height",
-    "urdf",
-    "urdf_path",
-]
+:mod:`~rewardspec.robot.urdf`: the URDF's file, names and a reader; :mod:`~rewardspec.robot.a1`: the
+MuJoCo model builder and the model's names and indices; :mod:`~rewardspec.robot.kinematics`: closed-form
+kinematics for any array module; :mod:`~rewardspec.robot.spawn`: where an env starts on its terrain.
+Import the module you need (``from rewardspec.robot import a1``); the package itself loads none of them,
+so reading the URDF (as :mod:`rewardspec.limits` does) does not load the model builder.
+"""

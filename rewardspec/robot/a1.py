@@ -8,8 +8,9 @@ which geoms collide.
 
 Names.  The URDF calls the thigh ``upper`` and the calf ``lower``; joints are
 ``FR_hip_joint``, ``FR_upper_joint``, ``FR_lower_joint``; the foot sphere lives
-in body ``FR_toe``.  :data:`MJ_JOINT` maps canonical names (``FR_thigh``) to the
-engine's.  Always index a compiled model by name (:func:`qpos_indices`, ...).
+in body ``FR_toe``.  :data:`~rewardspec.robot.urdf.MJ_JOINT` maps canonical names
+(``FR_thigh``) to the engine's; the file and its names live in :mod:`rewardspec.robot.urdf`.
+Always index a compiled model by name (:func:`qpos_indices`, ...).
 
 Collisions (``contacts=``):
   * ``"feet"`` (default, MJX-friendly): only the four foot spheres touch the terrain.
@@ -37,19 +38,12 @@ import numpy as np
 from rewardspec import limits
 from rewardspec import terrain as terrain_geometry
 from rewardspec.robot import kinematics
-from rewardspec.robot.urdf import Robot, parse
+from rewardspec.robot.urdf import MJ_JOINT, TRUNK_BODY, urdf, urdf_path  # the URDF's file and names
 from rewardspec.spec import Control, Init, Terrain
 from rewardspec.state import JOINT_NAMES, LEG_NAMES
 
 if TYPE_CHECKING:  # mujoco is imported lazily, inside the functions that need it
     import mujoco
-
-_URDF_KIND = {"hip": "hip", "thigh": "upper", "calf": "lower"}
-
-MJ_JOINT: dict[str, str] = {
-    f"{leg}_{kind}": f"{leg}_{urdf_kind}_joint" for leg in LEG_NAMES for kind, urdf_kind in _URDF_KIND.items()
-}
-"""Canonical joint name (``FR_thigh``) -> URDF / MuJoCo joint name (``FR_upper_joint``)."""
 
 JOINT_NAMES_MJ: tuple[str, ...] = tuple(MJ_JOINT[j] for j in JOINT_NAMES)
 """URDF / MuJoCo joint names in canonical order."""
@@ -61,12 +55,10 @@ ACTUATOR_NAMES: tuple[str, ...] = JOINT_NAMES
 """Actuators are named by canonical joint name and created in canonical order."""
 
 ROOT_JOINT = "root"
-TRUNK_BODY = "trunk"
 HIP_BODIES: tuple[str, ...] = tuple(f"{leg}_hip" for leg in LEG_NAMES)
 THIGH_BODIES: tuple[str, ...] = tuple(f"{leg}_upper" for leg in LEG_NAMES)
 CALF_BODIES: tuple[str, ...] = tuple(f"{leg}_lower" for leg in LEG_NAMES)
 FOOT_BODIES: tuple[str, ...] = tuple(f"{leg}_toe" for leg in LEG_NAMES)
-FOOT_JOINT: dict[str, str] = {leg: f"{leg}_toe_fixed" for leg in LEG_NAMES}
 FOOT_GEOMS: tuple[str, ...] = tuple(f"{leg}_foot" for leg in LEG_NAMES)
 """Foot sphere geoms, leg order; all per-foot arrays follow :data:`rewardspec.state.LEG_NAMES`."""
 
@@ -103,21 +95,6 @@ returns per leg: foot, knee, thigh probes, calf probes."""
 
 CONTACT_MODES = ("feet", "all")
 FLOOR_GEOM = "floor"
-
-
-def urdf_path() -> str:
-    """Absolute path of ``a1/a1.urdf`` inside the installed ``pybullet_data`` package."""
-    import pybullet_data
-
-    path = os.path.join(pybullet_data.getDataPath(), "a1", "a1.urdf")
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"A1 URDF not found at {path} (is the pybullet wheel installed?)")
-    return path
-
-
-def urdf() -> Robot:
-    """The parsed A1 URDF (cached)."""
-    return parse(urdf_path())
 
 
 def _urdf_text(visual: bool) -> str:

@@ -16,6 +16,7 @@ import functools
 
 import numpy as np
 
+from rewardspec.robot.urdf import FOOT_JOINT, MJ_JOINT, urdf
 from rewardspec.state import LEG_NAMES
 
 
@@ -93,13 +94,11 @@ def const(xp, like, values):
 def leg_offsets() -> dict[str, dict[str, tuple[float, float, float]]]:
     """Per leg: ``hip`` (hip joint in the trunk), ``thigh`` (thigh joint in the hip link),
     ``knee`` (calf joint in the thigh link), ``foot`` (foot centre in the calf link), from the URDF."""
-    from rewardspec.robot import a1
-
-    robot = a1.urdf()
+    robot = urdf()
     out = {}
     for leg in LEG_NAMES:
-        hip, thigh, calf = (robot.joints[a1.MJ_JOINT[f"{leg}_{k}"]] for k in ("hip", "thigh", "calf"))
-        foot = robot.joints[a1.FOOT_JOINT[leg]]
+        hip, thigh, calf = (robot.joints[MJ_JOINT[f"{leg}_{k}"]] for k in ("hip", "thigh", "calf"))
+        foot = robot.joints[FOOT_JOINT[leg]]
         for j, axis in ((hip, (1.0, 0.0, 0.0)), (thigh, (0.0, 1.0, 0.0)), (calf, (0.0, 1.0, 0.0))):
             if tuple(j.axis) != axis or any(j.rpy):
                 raise ValueError(f"{j.name}: closed-form kinematics expects axis {axis} and zero rpy")

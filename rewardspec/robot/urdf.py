@@ -1,17 +1,34 @@
-"""A tiny, dependency-free reader of the A1 URDF (links, inertials, joints, collision shapes).
+"""The A1 URDF: where it is (:func:`urdf_path`), its names, and a tiny reader (links, inertials, joints, shapes).
 
-Used to build the MuJoCo model, to run the closed-form kinematics of
-:mod:`rewardspec.robot.kinematics`, and by tests that check every backend's
-masses, inertias, link lengths and joint limits against the file itself.
+Used to build the MuJoCo model (:mod:`rewardspec.robot.a1`), to run the closed-form kinematics of
+:mod:`rewardspec.robot.kinematics`, by :mod:`rewardspec.limits` (the trunk's mass), and by tests
+that check every backend's masses, inertias, link lengths and joint limits against the file itself.
+It imports nothing of the robot package, so each of those can read it.
 """
 
 from __future__ import annotations
 
 import functools
+import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
+
+from rewardspec.state import LEG_NAMES
+
+_URDF_KIND = {"hip": "hip", "thigh": "upper", "calf": "lower"}
+
+MJ_JOINT: dict[str, str] = {
+    f"{leg}_{kind}": f"{leg}_{urdf_kind}_joint" for leg in LEG_NAMES for kind, urdf_kind in _URDF_KIND.items()
+}
+"""Canonical joint name (``FR_thigh``) -> URDF / MuJoCo joint name (``FR_upper_joint``)."""
+
+TRUNK_BODY = "trunk"
+"""The URDF's trunk link (and the MuJoCo body that carries the free joint)."""
+
+FOOT_JOINT: dict[str, str] = {leg: f"{leg}_toe_fixed" for leg in LEG_NAMES}
+"""Per leg, the URDF's fixed joint that places the foot in the calf link."""
 
 
 @dataclass(frozen=True)
@@ -129,3 +146,18 @@ def parse(path: str) -> Robot:
     links = {e.get("name"): _link(e) for e in root.findall("link")}
     joints = {e.get("name"): _joint(e) for e in root.findall("joint")}
     return Robot(root.get("name"), links, joints)
+
+
+def urdf_path() -> str:
+    """Absolute path of ``a1/a1.urdf`` inside the installed ``pybullet_data`` package."""
+    import pybullet_data
+
+    path = os.path.join(pybullet_data.getDataPath(), "a1", "a1.urdf")
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"A1 URDF not found at {path} (is the pybullet wheel installed?)")
+    return path
+
+
+def urdf() -> Robot:
+    """The parsed A1 URDF (cached)."""
+    return parse(urdf_path())
