@@ -260,7 +260,8 @@ class RMAEnv:
         self.driver.write_spawn(levels)
 
     def hold_command(self, name: str, value: float) -> None:
-        """Hold command ``name`` at ``value`` in every episode (eval); call before :meth:`reset`."""
+        """Hold command ``name`` at ``value`` in every episode (eval); call before the first :meth:`reset`
+        (the fused driver's programs take the task's command ranges in when they are first traced)."""
         if name not in self.command_names:
             raise RMAError(f"--command {name}: the spec's commands are {', '.join(self.command_names) or 'none'}")
         self.task.command_ranges[self.command_names.index(name)] = (float(value), float(value))

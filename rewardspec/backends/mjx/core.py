@@ -28,7 +28,6 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
-from rewardspec import limits
 from rewardspec.backends import _common
 from rewardspec.backends.mjx import model as mjx_model
 from rewardspec.backends.mjx import sampling
@@ -71,13 +70,15 @@ def _where(mask, new, old):
 
 
 class MjxCore:
-    """Pure functions of one spec on one compiled model; holds only constants (no mutable state)."""
+    """Pure functions of one spec on one compiled model; holds only constants (no mutable state).
+
+    ``spec`` is checked (:func:`rewardspec.limits.check_spec`) by the backend that builds the core
+    (:class:`rewardspec.backends.mjx.backend.MjxBackend`)."""
 
     def __init__(self, spec, mj_model, mx, lay: mjx_model.Layout):
         import jax.numpy as jnp
         from mujoco import mjx
 
-        limits.check_spec(spec)
         self.spec, self.mj_model, self.mx, self.layout = spec, mj_model, mx, lay
         self.control, self.terrain = spec.control, spec.terrain
         self.default_dof_pos = jnp.asarray(a1.default_dof_pos(spec.init), jnp.float32)
