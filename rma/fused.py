@@ -36,12 +36,14 @@ class FusedDriver:
         return is_functional(backend) and torch.device(device).type != "cpu"
 
     def __init__(self, backend, task, device, seed: int):
-        """``task``: the :class:`~rewardspec.task.Task` of the spec compiled for the ``jax`` target."""
+        """``task``: the :class:`~rewardspec.task.Task` of ``backend.spec`` over its JAX target."""
         import jax
         import jax.numpy as jnp
 
         self.backend, self.device = backend, torch.device(device)
         self.jax, self.jnp = jax, jnp
+        if task.compiled.target != "jax":
+            raise ValueError(f"the fused driver runs a task over the JAX target, got {task.compiled.target!r}")
         self.task = task
         self.engine = MjxEngine(backend.core)
         self.factor_dim = int(backend.env_factors.shape[-1])
