@@ -46,7 +46,11 @@ def make_task(compiled, cfg: EnvConfig) -> Task:
 
 
 class StepwiseDriver:
-    """The task over torch and a stateful backend, one backend call per operation."""
+    """The task over torch and a stateful backend, one backend call per operation.
+
+    :attr:`ep` is the :class:`~rewardspec.task.EpisodeState` after the last step (torch tensors on the device;
+    the backend holds the engine's state itself); before the first reset it holds only the initial rings.
+    """
 
     def __init__(self, backend, task: Task, device, seed: int, uniform=None):
         self.task, self.device = task, torch.device(device)
@@ -54,47 +58,53 @@ class StepwiseDriver:
         self.generator = torch.Generator(device=self.device).manual_seed(int(seed))
         n, k = int(backend.num_envs), task.num_uniforms
         self.uniform = uniform or (lambda: torch.rand((n, k), generator=self.generator, device=self.device))
-        self.ts = None
+        self._spawn = task.initial_spawn(torch, self.uniform())  # the rings of the first reset
+        self.ep = None
 
     def reset(self):
-        """Every env fresh; ``(obs, factors)``."""
-        _, self.ts, obs, factors = episode_reset(self.task, torch, self.engine, None, self.uniform())
+        """Every env fresh, on the current rings; ``(obs, factors)``."""
+        self.ep, obs, factors = episode_reset(self.task, torch, self.engine, None, self.uniform(), self.spawn)
         return obs, factors
 
     def step(self, actions):
         """One policy step; the :class:`~rewardspec.task.StepOut`."""
-        _, self.ts, out = episode_step(self.task, torch, self.engine, None, self.ts, actions, self.uniform())
+        self.ep, out = episode_step(self.task, torch, self.engine, self.ep, actions, self.uniform())
         return out
 
     def state(self) -> dict:
         """The canonical state after the last step's resets, the task's gait fields included."""
-        return self.task.full_state(self.engine.state(None), self.ts)
+        return self.task.full_state(self.engine.state(None), self.ep)
 
     def adopt_backend_state(self) -> None:
         """Continue from the backend's current state (after a test or tool edited it through the backend):
         the next step's ``last_dof_vel`` is the edited joint velocity; the other gait fields carry on."""
         self.engine.invalidate()
-        self.ts = self.ts._replace(dof_vel=self.engine.state(None)["dof_vel"])
+        self.ep = self.ep._replace(dof_vel=self.engine.state(None)["dof_vel"])
 
     def ts_torch(self):
-        """The task state after the last step (torch already)."""
-        return self.ts
+        """The episode state after the last step (torch already)."""
+        return self.ep
 
     def episode_sums(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Every env's running episode sums so far: reward (N,) and per term (N, T)."""
-        return self.ts.episode_reward, self.ts.episode_terms
+        return self.ep.episode_reward, self.ep.episode_terms
 
     def factors(self) -> torch.Tensor:
         """Env factors of the current envs."""
         return self.engine.env_factors(None)
 
-    def spawn_levels(self) -> torch.Tensor:
-        """Spawn rings, long (N,)."""
-        return self.engine.spawn_level(None).long()
+    @property
+    def spawn(self) -> torch.Tensor:
+        """Every env's ring for its next reset, float32 (N,) on the device (the episode state's)."""
+        return self._spawn if self.ep is None else self.ep.spawn
 
     def write_spawn(self, levels: torch.Tensor) -> None:
-        """Set every env's spawn ring."""
-        self.engine.set_spawn_level(None, levels.float())
+        """Set every env's ring for its next reset (whole numbers (N,))."""
+        levels = levels.to(self.device, torch.float32)
+        if self.ep is None:
+            self._spawn = levels
+        else:
+            self.ep = self.ep._replace(spawn=levels)
 
     def rng_state(self):
         """The driver's RNG state (for checkpoints)."""
@@ -248,12 +258,18 @@ class RMAEnv:
         return self._ring[:, start:start + self.history_len]
 
     def spawn_levels(self) -> torch.Tensor:
-        """Every env's curriculum spawn ring, long (N,)."""
-        return self.driver.spawn_levels()
+        """Every env's curriculum spawn ring, long (N,) (a copy of the episode state's float32 rings)."""
+        return self.driver.spawn.long()
 
     def write_spawn(self, levels: torch.Tensor) -> None:
-        """Set every env's spawn ring (long (N,)), used at its next reset."""
-        self.driver.write_spawn(levels)
+        """Set every env's spawn ring (whole numbers in ``[0, num_levels]``, (N,)), used at its next reset.
+
+        Checked here, once (one host read): the episode state's rings are never read back per step."""
+        levels = torch.as_tensor(levels)
+        top = self.num_levels
+        if levels.shape != (self.num_envs,) or not bool(((levels >= 0) & (levels <= top) & (levels % 1 == 0)).all()):
+            raise RMAError(f"spawn rings must be {self.num_envs} whole numbers in [0, {top}]")
+        self.driver.write_spawn(levels.to(self.device))
 
     def hold_command(self, name: str, value: float) -> None:
         """Hold command ``name`` at ``value`` in every episode (eval); call before :meth:`reset`."""

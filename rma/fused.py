@@ -70,11 +70,13 @@ class FusedDriver:
         self.width = sum(w for _, w in self.columns)
         self.num_envs = int(backend.num_envs)
         self._donate = backend.device.platform != "cpu"
-        self._es = self._ts = None  # ours from reset() on: donated call after call
+        self._ep = None  # the EpisodeState, ours from reset() on: donated call after call
         self._factors = self._torch(backend.env_factors).clone()  # until the first reset
         self._key = jax.device_put(jax.random.PRNGKey(int(seed)), backend.device)
+        _, u = self._uniform(jax.random.fold_in(self._key, 1))  # a side stream: the step draws stay as they were
+        self._spawn = self.task.initial_spawn(jnp, u)  # the rings of the first reset
         self._packed = None
-        donate = (0, 1, 2) if self._donate else ()
+        donate = (0, 1) if self._donate else ()
         self._jit_step = jax.jit(self._step_fn, donate_argnums=donate)
         self._jit_reset = jax.jit(self._reset_fn, donate_argnums=(0, 1) if self._donate else ())
         self._rollouts: dict = {}
@@ -84,9 +86,9 @@ class FusedDriver:
         key, sub = self.jax.random.split(key)
         return key, self.jax.random.uniform(sub, (self.num_envs, self.task.num_uniforms), self.jnp.float32)
 
-    def _pack(self, out: StepOut, ts) -> object:
+    def _pack(self, out: StepOut, ep) -> object:
         jnp = self.jnp
-        values = {**out._asdict(), "episode_length": ts.episode_length, "commands": ts.commands}
+        values = {**out._asdict(), "episode_length": ep.episode_length, "commands": ep.commands}
         parts = []
         for name, _ in self.columns:
             v = values[name]
@@ -95,16 +97,16 @@ class FusedDriver:
         counts = jnp.concatenate([out.bad_terms, out.bad_obs_columns])
         return jnp.concatenate(parts, axis=-1), counts
 
-    def _step_fn(self, es, ts, key, actions):
+    def _step_fn(self, ep, key, actions):
         key, u = self._uniform(key)
-        es, ts, out = episode_step(self.task, self.jnp, self.engine, es, ts, actions, u)
-        packed, counts = self._pack(out, ts)
-        return es, ts, key, packed, counts
+        ep, out = episode_step(self.task, self.jnp, self.engine, ep, actions, u)
+        packed, counts = self._pack(out, ep)
+        return ep, key, packed, counts
 
-    def _reset_fn(self, es, key):
+    def _reset_fn(self, es, key, spawn):
         key, u = self._uniform(key)
-        es, ts, obs, factors = episode_reset(self.task, self.jnp, self.engine, es, u)
-        return es, ts, key, self.jnp.concatenate([obs, factors, ts.episode_length[:, None], ts.commands], axis=-1)
+        ep, obs, factors = episode_reset(self.task, self.jnp, self.engine, es, u, spawn)
+        return ep, key, self.jnp.concatenate([obs, factors, ep.episode_length[:, None], ep.commands], axis=-1)
 
     # ------------------------------------------------------------------ torch side
     def _torch(self, x) -> torch.Tensor:
@@ -132,8 +134,9 @@ class FusedDriver:
     def reset(self):
         """Every env fresh (from the backend's current state); ``(obs, factors)`` as torch views."""
         es = self.jax.tree_util.tree_map(self.jnp.copy, self.backend.env_state)
-        self._es, self._ts, self._key, packed = self._jit_reset(es, self._key)
-        self.backend.env_state = self._es
+        spawn = self._spawn if self._ep is None else self._ep.spawn
+        self._ep, self._key, packed = self._jit_reset(es, self._key, spawn)
+        self.backend.env_state = self._ep.engine
         t = self._torch(packed)
         d, f = self.task.obs_dim, self.factor_dim
         self._view = TaskView(t[:, d + f], t[:, d + f + 1:])
@@ -143,9 +146,8 @@ class FusedDriver:
 
     def step(self, actions: torch.Tensor) -> StepOut:
         """One fused policy step for torch ``actions`` (N, 12)."""
-        self._es, self._ts, self._key, packed, counts = self._jit_step(self._es, self._ts, self._key,
-                                                                       self._jax(actions.float()))
-        self.backend.env_state = self._es
+        self._ep, self._key, packed, counts = self._jit_step(self._ep, self._key, self._jax(actions.float()))
+        self.backend.env_state = self._ep.engine
         out, self._view = self.unpack(self._torch(packed), self._torch(counts))
         self._factors, self._last_obs = out.factors, out.obs
         return out
@@ -153,8 +155,8 @@ class FusedDriver:
     def adopt_backend_state(self) -> None:
         """Continue from the backend's current state (after a test or tool edited it through the backend):
         the next step's ``last_dof_vel`` is the edited joint velocity; the other gait fields carry on."""
-        self._es = self.jax.tree_util.tree_map(self.jnp.copy, self.backend.env_state)
-        self._ts = self._ts._replace(dof_vel=self.jnp.array(self.backend.state()["dof_vel"], copy=True))
+        self._ep = self._ep._replace(engine=self.jax.tree_util.tree_map(self.jnp.copy, self.backend.env_state),
+                                     dof_vel=self.jnp.array(self.backend.state()["dof_vel"], copy=True))
 
     def ts_torch(self) -> TaskView:
         """Episode lengths and commands after the last step (torch views)."""
@@ -162,7 +164,7 @@ class FusedDriver:
 
     def episode_sums(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Every env's running episode sums so far: reward (N,) and per term (N, T) (torch copies)."""
-        return self._torch(self._ts.episode_reward).clone(), self._torch(self._ts.episode_terms).clone()
+        return self._torch(self._ep.episode_reward).clone(), self._torch(self._ep.episode_terms).clone()
 
     def factors(self) -> torch.Tensor:
         """Env factors after the last step."""
@@ -170,19 +172,21 @@ class FusedDriver:
 
     def state(self) -> dict:
         """The canonical state after the last step, the task's gait fields included (torch copies)."""
-        full = self.task.full_state(self.backend.state(), self._ts)
+        full = self.task.full_state(self.backend.state(), self._ep)
         return {k: self._torch(v).clone() for k, v in full.items()}
 
-    def spawn_levels(self) -> torch.Tensor:
-        """Spawn rings, long (N,)."""
-        return self._torch(self._es.spawn_level).long().clone()
+    @property
+    def spawn(self) -> torch.Tensor:
+        """Every env's ring for its next reset, float32 (N,) (a torch copy of the episode state's JAX rings)."""
+        return self._torch(self._spawn if self._ep is None else self._ep.spawn).clone()
 
     def write_spawn(self, levels: torch.Tensor) -> None:
-        """Set every env's spawn ring without a host round trip."""
-        jnp = self.jnp
-        rings = jnp.array(self._jax(levels.to(torch.int32)), copy=True)  # JAX-owned: the state is donated
-        self._es = self._es._replace(spawn_level=rings)
-        self.backend.env_state = self._es
+        """Set every env's ring for its next reset without a host round trip."""
+        rings = self.jnp.array(self._jax(levels.float()), copy=True)  # JAX-owned: the state is donated
+        if self._ep is None:
+            self._spawn = rings
+        else:
+            self._ep = self._ep._replace(spawn=rings)
 
     def rng_state(self):
         """The JAX key as a uint32 tensor (for checkpoints)."""
@@ -214,9 +218,9 @@ class FusedDriver:
                               donate_argnums=(0,) if self._donate else ())
             self._rollouts[(num_steps, activation, clip)] = fn
         own = self.jnp.array  # JAX-owned copies: the carry is donated, a torch-owned buffer cannot be
-        carry = (self._es, self._ts, self._key, own(self._jax(self._last_obs)), own(self._jax(self._factors)))
-        (self._es, self._ts, self._key, last_obs, last_factors), ys, counts = fn(carry, params)
-        self.backend.env_state = self._es
+        carry = (self._ep, self._key, own(self._jax(self._last_obs)), own(self._jax(self._factors)))
+        (self._ep, self._key, last_obs, last_factors), ys, counts = fn(carry, params)
+        self.backend.env_state = self._ep.engine
         ys, counts = self._torch(ys), self._torch(counts)
         out, view = self.unpack(ys[..., :self.width], counts)
         self._view = TaskView(view.episode_length[-1], view.commands[-1])  # after the rollout's last step
@@ -232,17 +236,17 @@ class FusedDriver:
         jax, jnp = self.jax, self.jnp
 
         def one(c, _):
-            es, ts, key, obs, factors = c
+            ep, key, obs, factors = c
             key, k_act = jax.random.split(key)
             mean, value = policy_forward(jnp, params, obs, factors, activation, clip)
             std = params["std"]
             eps = jax.random.normal(k_act, mean.shape, jnp.float32)
             actions = mean + std * eps  # a ~ N(mu, sigma)
             log_prob = jnp.sum(-0.5 * eps * eps - jnp.log(std) - _LOG_SQRT_2PI, axis=-1)  # log N(a; mu, sigma)
-            es, ts, key, packed, counts = self._step_fn(es, ts, key, actions)
+            ep, key, packed, counts = self._step_fn(ep, key, actions)
             out = self._unpack_jax(packed)
             row = jnp.concatenate([packed, actions, log_prob[:, None], value[:, None], mean], axis=-1)
-            return (es, ts, key, out["obs"], out["factors"]), (row, counts)
+            return (ep, key, out["obs"], out["factors"]), (row, counts)
 
         carry, (ys, counts) = jax.lax.scan(one, carry, None, length=num_steps)
         return carry, ys, counts

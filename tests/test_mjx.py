@@ -374,7 +374,7 @@ def test_jax_reset_draws_fresh_envs_in_jit(backend):
     reset_fn = jax.jit(backend.functional()[0])
     st = backend.env_state
     mask = jnp.array([True, False, True, False])
-    new = reset_fn(st, mask)
+    new = reset_fn(st, mask, jnp.zeros(N))
     obs = backend.core.observe(new)
     np.testing.assert_allclose(np.asarray(obs["base_pos"])[[0, 2], 2], a1.standing_height(backend.spec.init), atol=1e-6)
     np.testing.assert_array_equal(np.asarray(new.data.qpos)[[1, 3]], np.asarray(st.data.qpos)[[1, 3]])
@@ -405,7 +405,7 @@ def test_bad_inputs_are_one_line_errors(backend):
     with pytest.raises(BackendError, match="non-finite"):
         backend.set_dof_state(np.full((4, 12), np.nan), np.zeros((4, 12)))
     with pytest.raises(BackendError, match="spawn_level must lie in"):
-        backend.spawn_level = np.ones(N)  # a plane has only level 0
+        backend.reset(spawn_level=np.ones(N))  # a plane has only level 0
     with pytest.raises(BackendError, match="unknown device"):
         make("mjx", make_spec(), 2, device="tpu9")
     with pytest.raises(BackendError, match="control.kp must be > 0"):

@@ -23,8 +23,8 @@ def pit():
 
 
 def test_envs_spawn_on_their_ring_at_the_standing_height(pit):
-    levels = np.asarray(pit.spawn_level)
-    assert levels.shape == (N,) and levels.min() >= 0 and levels.max() <= PIT.max_init_level
+    levels = np.array([4, 0, 2, 1])
+    pit.reset(spawn_level=levels)
     s = {k: np.asarray(v) for k, v in pit.state().items()}
     np.testing.assert_array_equal(s["terrain_level"], levels)
     np.testing.assert_allclose(s["height_interval"], PIT.step_height)
@@ -35,14 +35,15 @@ def test_envs_spawn_on_their_ring_at_the_standing_height(pit):
     np.testing.assert_allclose(s["base_height"] + s["terrain_level"] * s["height_interval"], s["base_pos"][:, 2])
 
 
-def test_spawn_level_is_writable_and_used_at_reset(pit):
-    pit.spawn_level = np.array([0, 3, 7, 10])
-    pit.reset()
+def test_reset_spawns_on_the_given_rings(pit):
+    pit.reset(spawn_level=np.array([0, 3, 7, 10]))
     s = pit.state()
     np.testing.assert_array_equal(np.asarray(s["terrain_level"]), [0, 3, 7, 10])
-    assert pit.spawn_level.dtype == np.int64 and pit.env_state.spawn_level.dtype == jnp.int32
-    # the in-jit reset (jax.random) spawns on the same rings
-    new = jax.jit(pit.functional()[0])(pit.env_state, jnp.ones(N, bool))
+    assert "spawn_level" not in pit.env_state._fields  # the rings are the task layer's (EpisodeState.spawn)
+    pit.reset([3, 1], spawn_level=[2, 5])  # one ring per id, in the ids' order
+    np.testing.assert_array_equal(np.asarray(pit.state()["terrain_level"]), [0, 5, 7, 2])
+    # the in-jit reset (jax.random) spawns on float32 rings, the task layer's type
+    new = jax.jit(pit.functional()[0])(pit.env_state, jnp.ones(N, bool), jnp.array([0.0, 3.0, 7.0, 10.0]))
     np.testing.assert_array_equal(np.asarray(pit.core.observe(new)["terrain_level"]), [0, 3, 7, 10])
     x, y = np.asarray(new.data.qpos[:, 0]), np.asarray(new.data.qpos[:, 1])
     np.testing.assert_array_equal(terrain_geometry.level_at(np, x, y, PIT), [0, 3, 7, 10])
@@ -50,8 +51,7 @@ def test_spawn_level_is_writable_and_used_at_reset(pit):
 
 def test_stairs_steps_match_mujoco_c_and_feet_stand_on_treads(pit):
     """Foot/box contacts through MJX's culled contact set (max_contact_points) agree with MuJoCo C's full set."""
-    pit.spawn_level = np.array([2, 5, 1, 4])
-    pit.reset()
+    pit.reset(spawn_level=np.array([2, 5, 1, 4]))
     env = 1
     m = mj_model_for_env(pit, env)
     d = mujoco.MjData(m)

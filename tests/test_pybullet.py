@@ -295,10 +295,10 @@ def test_env_factors_are_applied_to_the_engine(randomized):
 
 
 def test_spawn_on_the_curriculum_ring(randomized):
-    randomized.spawn_level = torch.arange(randomized.num_envs) % 4  # any array type is taken
-    randomized.reset()
+    levels = torch.arange(randomized.num_envs) % 4
+    randomized.reset(spawn_level=levels)  # any array type is taken
     st = randomized.state()
-    np.testing.assert_array_equal(st["terrain_level"].numpy(), randomized.spawn_level)
+    np.testing.assert_array_equal(st["terrain_level"].numpy(), levels.numpy())
     np.testing.assert_allclose(st["base_height"].numpy(), a1.initial_base_z(randomized.spec.init), atol=1e-6)
     np.testing.assert_allclose(st["height_interval"].numpy(), 0.15)
 
@@ -307,8 +307,7 @@ def test_stair_boxes_carry_the_robot():
     """Spawned on ring 3 of the pit, the A1 stands on the stair boxes (PyBullet contact forces), none sinks in."""
     quadruped = {f"{leg}_{k}": v for leg in schema.LEG_NAMES for k, v in (("hip", 0.0), ("thigh", 0.8), ("calf", -1.5))}
     b = make("pybullet", make_spec(Terrain(type="pit_stairs"), init=Init(joints=quadruped)), 2, seed=0)
-    b.spawn_level = [3, 3]
-    b.reset()
+    b.reset(spawn_level=3)
     for _ in range(10):
         b.step(torch.zeros(2, 12))
     st = b.state()
@@ -360,20 +359,16 @@ def test_many_steps_keep_the_schema(randomized):
             assert torch.isfinite(st[name]).all(), name
 
 
-def test_spawn_level_is_writable_and_checked(randomized):
-    randomized.spawn_level = np.full(randomized.num_envs, 2)  # the protocol's storage: int64 numpy
-    assert randomized.spawn_level.dtype == np.int64 and (randomized.spawn_level == 2).all()
-    levels = randomized.spawn_level
-    levels[0] = 1  # a copy: writing it changes nothing until it is assigned back
-    assert randomized.spawn_level[0] == 2
-    randomized.spawn_level = levels
-    randomized.reset()
+def test_reset_rings_are_checked(randomized):
+    levels = np.full(randomized.num_envs, 2)
+    levels[0] = 1
+    randomized.reset(spawn_level=levels)
     assert randomized.state()["terrain_level"].tolist()[:2] == [1.0, 2.0]
     levels[0] = 11
     with pytest.raises(BackendError, match=r"spawn_level must lie in \[0, 10\], got 2..11"):
-        randomized.spawn_level = levels
+        randomized.reset(spawn_level=levels)
     with pytest.raises(BackendError, match=r"spawn_level must have shape \(6,\)"):
-        randomized.spawn_level = [1, 2]
+        randomized.reset(spawn_level=[1, 2])
 
 
 def test_bad_arguments_give_one_line_errors(plain):

@@ -102,21 +102,21 @@ def test_curriculum_promotes_and_demotes(tmp_path):
     pit = {"type": "pit_stairs", "num_levels": 10, "step_height": 0.15, "curriculum": True}
     spec, compiled = load_spec(write_spec(tmp_path / "pit.yaml", terrain=pit))
     task = make_task(compiled, EnvConfig())
-    ts = task.initial(torch, torch.zeros(4, task.num_uniforms), torch.zeros(4))
-    ts = ts._replace(episode_max_level=torch.tensor([5.0, 3.0, 3.0, 6.0]))  # climbed 2 / none / none / 3
-    spawn = task.next_spawn(torch, ts, torch.full((4,), 3.0), torch.tensor([True, True, True, False]),
+    ep = task.initial(torch, torch.zeros(4, task.num_uniforms), torch.zeros(4))
+    ep = ep._replace(episode_max_level=torch.tensor([5.0, 3.0, 3.0, 6.0]), spawn=torch.full((4,), 3.0))
+    spawn = task.next_spawn(torch, ep, torch.tensor([True, True, True, False]),
                             torch.tensor([False, True, False, False]), torch.zeros(4, task.num_uniforms))
     # promoted, demoted (fell), unchanged (timed out), unchanged (still running)
     assert spawn.tolist() == [4, 2, 3, 3]
     # the one rule clips: a fall on ring 0 stays there; solving the top (10 - 2 = 8) draws a random ring
-    ts = ts._replace(episode_max_level=torch.tensor([0.0, 10.0, 3.0, 3.0]))
+    ep = ep._replace(episode_max_level=torch.tensor([0.0, 10.0, 3.0, 3.0]), spawn=torch.tensor([0.0, 8.0, 3.0, 3.0]))
     u = torch.full((4, task.num_uniforms), 0.5)
-    spawn = task.next_spawn(torch, ts, torch.tensor([0.0, 8.0, 3.0, 3.0]), torch.ones(4, dtype=torch.bool),
+    spawn = task.next_spawn(torch, ep, torch.ones(4, dtype=torch.bool),
                             torch.tensor([True, False, False, False]), u)
     assert spawn.tolist() == [0, 4, 3, 3]  # floor(0.5 * (8 + 1)) = 4
     env = make_env("torch_mujoco", spec, compiled, 4, 0, "cpu", EnvConfig())
     env.write_spawn(torch.tensor([4, 2, 3, 3]))
-    assert env.spawn_levels().tolist() == [4, 2, 3, 3]  # the env hands them to the backend and back
+    assert env.spawn_levels().tolist() == [4, 2, 3, 3]  # the episode state's rings, read back
 
 
 def test_episode_stats_definitions():

@@ -81,7 +81,7 @@ def test_init_states_on_the_pit_put_the_feet_on_their_ring_with_random_yaw():
 
     init = Init(base_quat_wxyz=BIPEDAL_QUAT, joints=BIPEDAL, dof_pos_noise=0.1, base_vel_noise=0.2)
     rng = np.random.default_rng(0)
-    levels = C.sample_spawn_levels(rng, PIT, 500)
+    levels = rng.integers(0, PIT.max_init_level + 1, size=500)  # the task layer's initial rings
     assert set(levels) == set(range(5))
     s = C.sample_init_state(rng, init, PIT, levels)
     nominal = s._replace(dof_pos=np.broadcast_to(a1.default_dof_pos(init), s.dof_pos.shape))

@@ -51,7 +51,7 @@ def test_surface_and_schema(env):
     _check_schema(env.state(), 8)
     assert env.env_factors.shape == (8, NUM_ENV_FACTORS) and env.env_factors.dtype == torch.float32
     assert env.qpos().shape == (8, 19)
-    assert env.spawn_level.shape == (8,)
+    assert not hasattr(env, "spawn_level")  # the rings are the task layer's (EpisodeState.spawn)
 
 
 def test_many_random_steps_and_resets_never_give_nan(env):
@@ -64,8 +64,7 @@ def test_many_random_steps_and_resets_never_give_nan(env):
 
 
 def test_reset_spawns_on_the_requested_ring_at_the_fk_height(env):
-    env.spawn_level = np.arange(8)
-    env.reset()
+    env.reset(spawn_level=np.arange(8))
     st = env.state()
     np.testing.assert_array_equal(st["terrain_level"].numpy(), np.arange(8))
     np.testing.assert_allclose(st["base_height"].numpy(), a1.standing_height(env.spec.init), atol=1e-5)
@@ -74,8 +73,8 @@ def test_reset_spawns_on_the_requested_ring_at_the_fk_height(env):
     np.testing.assert_allclose(st["projected_gravity"][:, 0].numpy(), -1.0, atol=1e-5)  # nose up
     assert not st["actions"].any() and not st["torques"].any()
     with pytest.raises(BackendError, match=r"torch_mujoco: spawn_level must lie in \[0, 10\], got 99..99"):
-        env.spawn_level = torch.full((8,), 99)  # one check for every backend: refused, never clipped silently
-    assert env.spawn_level.dtype == np.int64 and env.spawn_level.tolist() == list(range(8))
+        env.reset(spawn_level=torch.full((8,), 99))  # one check for every backend: refused, never clipped silently
+    np.testing.assert_array_equal(env.state()["terrain_level"].numpy(), np.arange(8))  # unchanged
 
 
 def test_reset_of_some_envs_leaves_the_others(env):

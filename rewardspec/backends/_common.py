@@ -74,8 +74,7 @@ __all__ = [
     "randomization_is_trivial",
     "sample_env_factors",
     "sample_init_state",
-    "sample_spawn_levels",
-    "spawn_levels",
+    "reset_rings",
     "spawn_pose",
     "yaw_quat",
 ]
@@ -145,29 +144,34 @@ def sample_env_factors(rng: np.random.Generator, rand, terrain, n: int) -> np.nd
     return f
 
 
-def spawn_levels(levels, num_envs: int, terrain) -> np.ndarray:
-    """``levels`` (numpy, list, torch or JAX) as the protocol's one storage type, int64 numpy ``(N,)``.
+def reset_rings(env_ids, levels, terrain) -> tuple[np.ndarray, np.ndarray]:
+    """``(ids, rings)`` of a backend's ``reset(env_ids, spawn_level)``, both int64 numpy ``(k,)``.
 
-    Raises a one-line ``ValueError`` on a wrong shape, a non-integer or a ring outside ``[0, num_levels]``.
+    ``env_ids`` (ints, any array type) come back sorted and unique; ``levels`` are the rings those envs
+    spawn on: None (ring 0), one number for all, or one per entry of ``env_ids`` (a repeated id keeps its
+    first).  The rings belong to the task layer (:class:`rewardspec.task.EpisodeState`); a backend keeps
+    none.  Raises a one-line ``ValueError`` on a wrong shape, a non-integer or a ring outside
+    ``[0, num_levels]``.
     """
-    if hasattr(levels, "detach"):  # torch
-        levels = levels.detach().cpu().numpy()
-    arr = np.asarray(levels)
-    if arr.shape != (num_envs,):
-        raise ValueError(f"spawn_level must have shape ({num_envs},), got {arr.shape}")
+    raw = np.asarray(_host(env_ids), dtype=np.int64).reshape(-1)
+    arr = np.zeros(raw.size) if levels is None else np.asarray(_host(levels))
+    if arr.ndim == 0:
+        arr = np.full(raw.size, arr)
+    if arr.shape != raw.shape:
+        raise ValueError(f"spawn_level must have shape ({raw.size},), got {arr.shape}")
     if not np.all(np.isfinite(arr)) or not np.all(np.asarray(arr, dtype=np.float64) % 1 == 0):
         raise ValueError("spawn_level must hold whole ring numbers")
     arr = arr.astype(np.int64)
     top = terrain_geometry.num_levels(terrain)
     if arr.size and (arr.min() < 0 or arr.max() > top):
         raise ValueError(f"spawn_level must lie in [0, {top}], got {arr.min()}..{arr.max()}")
-    return arr
+    ids, first = np.unique(raw, return_index=True)
+    return ids, arr[first]
 
 
-def sample_spawn_levels(rng: np.random.Generator, terrain, n: int) -> np.ndarray:
-    """Initial curriculum rings, uniform integers in ``[0, terrain.max_init_level]`` (0 on a plane)."""
-    top = int(terrain.max_init_level) if terrain.type == "pit_stairs" else 0
-    return rng.integers(0, top + 1, size=n).astype(np.int64)
+def _host(x):
+    """A torch tensor as numpy (other arrays as they are)."""
+    return x.detach().cpu().numpy() if hasattr(x, "detach") else x
 
 
 class InitState(NamedTuple):

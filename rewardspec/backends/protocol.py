@@ -4,11 +4,12 @@ additionally uses on a functional one (:class:`FunctionalBackend`, MJX).
 ``rewardspec.backends.make`` returns a :class:`Backend`; the registry of names is
 ``rewardspec.backends.BACKENDS``.  Array types: ``state()`` values and ``env_factors`` are the
 backend's own arrays (torch tensors, or JAX arrays for MJX: hand them over with
-``rewardspec.backends.to_torch``); ``spawn_level`` is always an int64 numpy array ``(N,)``.
+``rewardspec.backends.to_torch``).
 Actions are clipped to ``+-control.clip_actions`` once, by ``_common.clip_actions`` inside ``step``,
 and ``state()["actions"]`` holds the clipped actions.  A backend is a physics engine: ``step`` returns which
-envs exploded and leaves them as they are; episodes, pushes and resets are the task layer's
-(:mod:`rewardspec.task`).
+envs exploded and leaves them as they are; episodes, pushes, resets and the curriculum's spawn rings are the
+task layer's (:mod:`rewardspec.task`, whose :class:`~rewardspec.task.EpisodeState` holds every memory of an
+episode; a backend keeps only the engine's state).
 """
 
 from __future__ import annotations
@@ -25,8 +26,11 @@ class Backend(Protocol):
     spec: Any
     device: Any
 
-    def reset(self, env_ids=None) -> None:
-        """Re-spawn ``env_ids`` (all if None) on their ``spawn_level`` rings: fresh env factors, init state."""
+    def reset(self, env_ids=None, spawn_level=None) -> None:
+        """Re-spawn ``env_ids`` (all if None) on rings ``spawn_level``: fresh env factors, init state.
+
+        ``spawn_level``: None (ring 0), one ring for all, or one per env id (ints, any array type), checked by
+        :func:`~rewardspec.backends._common.reset_rings`."""
 
     def step(self, actions) -> Any:
         """``(N, 12)`` actions for one policy step (``control.decimation`` physics steps of the PD law).
@@ -49,10 +53,6 @@ class Backend(Protocol):
     @property
     def env_factors(self) -> Any:
         """``(N, 19)`` privileged env factors, layout :data:`rewardspec.state.ENV_FACTOR_NAMES`."""
-
-    @property
-    def spawn_level(self) -> Any:
-        """``(N,)`` int64 numpy: the ring each env spawns on at its next reset (assignable)."""
 
 
 @runtime_checkable

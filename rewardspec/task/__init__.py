@@ -6,6 +6,6 @@ See :mod:`rewardspec.task.episode` for the step, :mod:`rewardspec.task.gait` for
 :mod:`rewardspec.task.engines` for the engines.
 """
 
-from rewardspec.task.episode import Engine, StepOut, Task, TaskState, episode_reset, episode_step
+from rewardspec.task.episode import Engine, EpisodeState, StepOut, Task, episode_reset, episode_step
 
-__all__ = ["Engine", "StepOut", "Task", "TaskState", "episode_reset", "episode_step"]
+__all__ = ["Engine", "EpisodeState", "StepOut", "Task", "episode_reset", "episode_step"]

@@ -8,8 +8,6 @@ the core's functions, so that a whole policy step (or a whole rollout) jits into
 
 from __future__ import annotations
 
-import numpy as np
-
 
 class BackendEngine:
     """A stateful backend as an :class:`~rewardspec.task.episode.Engine` over torch tensors on ``device``."""
@@ -53,21 +51,13 @@ class BackendEngine:
             self._state = {k: self._own(v) for k, v in self.backend.state().items()}
         return self._state
 
-    def reset(self, es, mask):
-        """Re-spawn the envs where ``mask`` (one host read of the ids; free on the CPU)."""
+    def reset(self, es, mask, spawn):
+        """Re-spawn the envs where ``mask`` on their rings ``spawn`` (N,): one host read of the ids and of their
+        rings, only when some env resets (free on the CPU); the rings themselves stay on the device."""
         ids = mask.nonzero().squeeze(-1)
         if ids.numel():
-            self.backend.reset(ids.cpu())
+            self.backend.reset(ids.cpu(), spawn_level=spawn[ids].cpu())
             self._state = None
-        return es
-
-    def spawn_level(self, es):
-        """The backend's spawn rings as float32 (N,)."""
-        return self._torch.as_tensor(self.backend.spawn_level, dtype=self._torch.float32, device=self.device)
-
-    def set_spawn_level(self, es, levels):
-        """Hand the spawn rings to the backend (an int64 numpy array, the protocol's one storage type)."""
-        self.backend.spawn_level = np.rint(levels.detach().cpu().numpy()).astype(np.int64)
         return es
 
     def env_factors(self, es):
@@ -93,21 +83,9 @@ class MjxEngine:
         """Every engine field (``state.ENGINE_FIELDS``) from the raw MJX state."""
         return self.core.observe(es)
 
-    def reset(self, es, mask):
-        """Fresh envs where ``mask`` from each env's own key."""
-        return self.core.reset(es, mask)
-
-    def spawn_level(self, es):
-        """Spawn rings as float32 (N,)."""
-        import jax.numpy as jnp
-
-        return es.spawn_level.astype(jnp.float32)
-
-    def set_spawn_level(self, es, levels):
-        """Write the spawn rings (rounded to the int32 the core stores)."""
-        import jax.numpy as jnp
-
-        return es._replace(spawn_level=jnp.rint(levels).astype(jnp.int32))
+    def reset(self, es, mask, spawn):
+        """Fresh envs where ``mask`` on rings ``spawn`` (N,) float32, from each env's own key."""
+        return self.core.reset(es, mask, spawn)
 
     def env_factors(self, es):
         """``(N, 19)`` float32 env factors."""

@@ -12,7 +12,7 @@ One policy step of a batch of envs (:func:`episode_step`)::
                                              ended episode (neither a fall nor a time-out: no bootstrap),
                                              and their sample is masked
     spawn = curriculum(spawn, ...)           stairs: promote / demote the ring each ended env spawns on
-    engine.reset(done | invalid)             auto-reset (fresh env factors and initial state)
+    engine.reset(done | invalid, spawn)      auto-reset on those rings (fresh env factors and initial state)
     commands: redrawn at reset and every resample_s
     obs = observe(state after reset)         the spec's observation (layout, scales, noise)
 
@@ -20,6 +20,10 @@ Everything random comes in as uniform draws ``u`` in [0, 1) (:attr:`Task.num_uni
 and step), so that a torch driver (``torch.rand``) and a JAX driver (``jax.random.uniform``) run
 the very same arithmetic.  The engine is any object with the functional interface of
 :class:`Engine`; :mod:`rewardspec.task.engines` adapts stateful backends and the pure MJX core.
+
+Every memory of an episode is one :class:`EpisodeState` of one array type (torch tensors on the
+torch path, JAX arrays on the JAX path, the engine's own state included): the spawn rings stay
+float32 arrays of that type through reset, step and curriculum, never copied to the host.
 """
 
 from __future__ import annotations
@@ -41,18 +45,20 @@ class Engine(Protocol):
 
     def state(self, es: Any) -> dict: ...  # noqa: D102 - every rewardspec.state.ENGINE_FIELDS entry, (N, ...)
 
-    def reset(self, es: Any, mask: Any) -> Any: ...  # noqa: D102 - fresh envs where mask, on es's spawn rings
-
-    def spawn_level(self, es: Any) -> Any: ...  # noqa: D102 - (N,) float spawn rings
-
-    def set_spawn_level(self, es: Any, levels: Any) -> Any: ...  # noqa: D102 - write (N,) float rings
+    def reset(self, es: Any, mask: Any, spawn: Any) -> Any: ...  # noqa: D102 - fresh envs where mask, on rings spawn (N,)
 
     def env_factors(self, es: Any) -> Any: ...  # noqa: D102 - (N, 19) float32 privileged factors
 
 
-class TaskState(NamedTuple):
-    """Per-env episode bookkeeping (a pytree: every leaf has the env axis first; all float32)."""
+class EpisodeState(NamedTuple):
+    """Everything an episode remembers, per env: the one state of the task layer (a pytree of one array type).
 
+    ``engine`` is the engine's own state (the pure :class:`~rewardspec.backends.mjx.core.MjxEnvState` on the
+    JAX path; None for a stateful backend, which holds it itself); every other leaf is float32 with the env
+    axis first.
+    """
+
+    engine: Any  # the engine state es (or None: a stateful backend)
     commands: Any  # (N, C) current commands
     episode_length: Any  # (N,) policy steps since the last reset
     episode_reward: Any  # (N,) sum of reward * dt so far
@@ -61,6 +67,7 @@ class TaskState(NamedTuple):
     bad_obs: Any  # (N,) 1.0 where the last observation was non-finite: reset at the next step
     gait: Gait  # (N, ...) foot air time / first contact and last_dof_vel (episode_time is episode_length * dt)
     dof_vel: Any  # (N, 12) joint velocities after the last step's resets: the next step's last_dof_vel
+    spawn: Any  # (N,) the curriculum ring each env spawns on at its next reset (whole numbers, float32)
 
 
 class StepOut(NamedTuple):
@@ -125,6 +132,7 @@ class Task:
         terrain = spec.terrain
         self.curriculum = bool(curriculum and terrain.type == "pit_stairs" and terrain.curriculum)
         self.num_levels = int(terrain.num_levels) if terrain.type == "pit_stairs" else 0
+        self.max_init_level = int(terrain.max_init_level) if terrain.type == "pit_stairs" else 0
         self.promote_levels = int(promote_levels)
         self.tracks = "tracking" in spec.metrics  # forward_speed is held against a commanded value
         self.termination_names = list(spec.terminations)
@@ -159,13 +167,20 @@ class Task:
         hi = const(xp, u, [r[1] for r in self.command_ranges])
         return lo + u * (hi - lo)
 
-    def initial(self, xp, u, like, dof_vel=None):
-        """A :class:`TaskState` of fresh episodes; ``u`` (N, num_uniforms), ``like`` any (N,) float array,
-        ``dof_vel`` (N, 12) the fresh envs' joint velocities (default 0)."""
+    def initial_spawn(self, xp, u):
+        """The rings of the first reset (N,) float32: uniform whole numbers in ``[0, terrain.max_init_level]``
+        (0 on a plane), from the ring column of ``u`` (N, num_uniforms)."""
+        return xp.floor(self.draws(u, "ring")[:, 0] * (self.max_init_level + 1.0))
+
+    def initial(self, xp, u, like, dof_vel=None, engine=None, spawn=None):
+        """An :class:`EpisodeState` of fresh episodes; ``u`` (N, num_uniforms), ``like`` any (N,) float array,
+        ``dof_vel`` (N, 12) the fresh envs' joint velocities (default 0), ``engine`` their engine state,
+        ``spawn`` (N,) their rings (default 0)."""
         zero = like * 0.0
         if dof_vel is None:
             dof_vel = zero[:, None] + const(xp, zero, [0.0] * NUM_JOINTS)
-        return TaskState(
+        return EpisodeState(
+            engine=engine,
             commands=self.draw_commands(xp, self.draws(u, "reset")),
             episode_length=zero,
             episode_reward=zero,
@@ -174,11 +189,12 @@ class Task:
             bad_obs=zero,
             gait=gait_reset(xp, dof_vel),
             dof_vel=dof_vel,
+            spawn=zero if spawn is None else spawn,
         )
 
-    def full_state(self, state: dict, ts: TaskState) -> dict:
-        """The engine's ``state`` plus the gait fields of ``ts``: every :data:`rewardspec.state.FIELDS` entry."""
-        return {**state, **gait_fields(ts.gait, ts.episode_length, self.dt)}
+    def full_state(self, state: dict, ep: EpisodeState) -> dict:
+        """The engine's ``state`` plus the gait fields of ``ep``: every :data:`rewardspec.state.FIELDS` entry."""
+        return {**state, **gait_fields(ep.gait, ep.episode_length, self.dt)}
 
     def command_dict(self, commands) -> dict:
         """``{name: (N,)}`` view of the command matrix, as the compiled reward takes it."""
@@ -192,16 +208,17 @@ class Task:
             obs = obs + (2.0 * self.draws(u, "noise") - 1.0) * amp
         return obs
 
-    def pushes(self, xp, ts: TaskState, u):
+    def pushes(self, xp, ep: EpisodeState, u):
         """legged_gym's random pushes: ``(due, vel_xy)``, due (N,) bool on every ``push_interval_s`` of an episode
         (not at its start), and the trunk's new world xy velocity (N, 2), uniform in ``+-push_vel``."""
-        steps = ts.episode_length  # policy steps since the reset, before this one
+        steps = ep.episode_length  # policy steps since the reset, before this one
         due = (steps > 0.0) & (xp.remainder(steps, self.push_steps) == 0.0)
         return due, (2.0 * self.draws(u, "push") - 1.0) * self.push_vel
 
-    def next_spawn(self, xp, ts: TaskState, spawn, ended, terminated, u):
+    def next_spawn(self, xp, ep: EpisodeState, ended, terminated, u):
         """legged_gym's terrain curriculum: the spawn rings (N,) after the episodes where ``ended`` end."""
-        climbed = xp.floor(ts.episode_max_level + 0.5) - spawn  # levels gained above the spawn ring
+        spawn = ep.spawn
+        climbed = xp.floor(ep.episode_max_level + 0.5) - spawn  # levels gained above the spawn ring
         up = climbed >= self.promote_levels
         down = terminated & (climbed < 1)  # fell without climbing a level
         new = spawn + xp.where(up, 1.0, 0.0) - xp.where(down, 1.0, 0.0)
@@ -211,17 +228,17 @@ class Task:
         return xp.where(ended, new, spawn)
 
     # ------------------------------------------------------------------ one step
-    def evaluate(self, xp, ts: TaskState, state: dict, exploded):
+    def evaluate(self, xp, ep: EpisodeState, state: dict, exploded):
         """Reward, terminations, time-outs and validity of the state after physics; updates the sums.
 
         ``exploded`` (N,) bool is the engine's verdict on its state: those samples are invalid and their
         episodes end (neither a fall nor a time-out); their terms are not blamed as non-finite.
-        Returns ``(ts, parts)`` where ``parts`` is a dict of the :class:`StepOut` entries known before
+        Returns ``(ep, parts)`` where ``parts`` is a dict of the :class:`StepOut` entries known before
         the reset (everything but ``obs``, ``factors`` and ``bad_obs_columns``).
         """
-        commands = self.command_dict(ts.commands)
-        length = ts.episode_length + 1.0
-        gait = advance_gait(xp, ts.gait, state["foot_contact"], ts.dof_vel, self.dt)
+        commands = self.command_dict(ep.commands)
+        length = ep.episode_length + 1.0
+        gait = advance_gait(xp, ep.gait, state["foot_contact"], ep.dof_vel, self.dt)
         state = {**state, **gait_fields(gait, length, self.dt)}
         _, terms = self.compiled.reward(state, commands)
         if self.term_names:
@@ -237,15 +254,15 @@ class Task:
             bad_terms = like[:0]  # (0,)
             invalid = ~xp.isfinite(like)
             reward = self._clip_total(xp, like * 0.0) * self.dt
-        invalid = invalid | exploded | (ts.bad_obs > 0.5)  # last step's observation was non-finite: restart now
+        invalid = invalid | exploded | (ep.bad_obs > 0.5)  # last step's observation was non-finite: restart now
         terminated, why = self.compiled.terminations(state, commands)
         terminated = terminated & ~invalid
         fall_cause = self.fall_cause(xp, state["projected_gravity"], why, terminated)
         time_out = (length >= self.max_episode_length) & ~terminated & ~invalid
         done = terminated | time_out | invalid
         reward = xp.where(invalid, 0.0, reward)
-        ep_reward = ts.episode_reward + reward
-        ep_terms = ts.episode_terms + stacked * self.dt
+        ep_reward = ep.episode_reward + reward
+        ep_terms = ep.episode_terms + stacked * self.dt
         metrics = self.compiled.metrics(state, commands)
 
         def sane(x):  # an exploded state's metrics are not the robot's: 0
@@ -258,9 +275,9 @@ class Task:
                      exploded=exploded, ep_reward=ep_reward * d, ep_length=length * d, ep_terms=ep_terms * d[:, None],
                      speed=speed, track_error=track, level=level, height_interval=sane(state["height_interval"]),
                      bad_terms=bad_terms, fall_cause=fall_cause)
-        ts = ts._replace(episode_length=length, episode_reward=ep_reward, episode_terms=ep_terms,
-                         episode_max_level=xp.maximum(ts.episode_max_level, level), gait=gait)
-        return ts, parts
+        ep = ep._replace(episode_length=length, episode_reward=ep_reward, episode_terms=ep_terms,
+                         episode_max_level=xp.maximum(ep.episode_max_level, level), gait=gait)
+        return ep, parts
 
     def fall_cause(self, xp, gravity, why: dict, terminated):
         """(N, 4 + K) floats, zero where not ``terminated``: the tip axis one-hot (:data:`FALL_AXES`), then the
@@ -281,56 +298,57 @@ class Task:
         clip = self.spec.reward_clip_min
         return total if clip is None else xp.where(total < float(clip), float(clip), total)
 
-    def restart(self, xp, ts: TaskState, reset, u):
+    def restart(self, xp, ep: EpisodeState, reset, u):
         """Zero the episode sums and gait where ``reset`` (bool (N,)), draw those commands, resample due ones."""
         keep = xp.where(reset, 0.0, 1.0)
-        ts = ts._replace(episode_length=ts.episode_length * keep, episode_reward=ts.episode_reward * keep,
-                         episode_terms=ts.episode_terms * keep[:, None], episode_max_level=ts.episode_max_level * keep,
-                         gait=restart_gait(xp, ts.gait, reset))
+        ep = ep._replace(episode_length=ep.episode_length * keep, episode_reward=ep.episode_reward * keep,
+                         episode_terms=ep.episode_terms * keep[:, None], episode_max_level=ep.episode_max_level * keep,
+                         gait=restart_gait(xp, ep.gait, reset))
         if not self.command_names:
-            return ts
-        commands = xp.where(reset[:, None], self.draw_commands(xp, self.draws(u, "reset")), ts.commands)
+            return ep
+        commands = xp.where(reset[:, None], self.draw_commands(xp, self.draws(u, "reset")), ep.commands)
         every = const(xp, commands, self.resample_steps)
-        steps = ts.episode_length[:, None]
+        steps = ep.episode_length[:, None]
         due = (xp.remainder(steps, every) == 0.0) & (steps > 0.0)  # resample_s divides the episode length
         commands = xp.where(due, self.draw_commands(xp, self.draws(u, "resample")), commands)
-        return ts._replace(commands=commands)
+        return ep._replace(commands=commands)
 
 
-def episode_step(task: Task, xp, engine: Engine, es, ts: TaskState, actions, u):
+def episode_step(task: Task, xp, engine: Engine, ep: EpisodeState, actions, u):
     """One policy step of every env: physics, reward, terminations, curriculum, auto-reset, observation.
 
-    ``u`` are the step's uniform draws (N, ``task.num_uniforms``).  Returns ``(es, ts, StepOut)``.
+    ``u`` are the step's uniform draws (N, ``task.num_uniforms``).  Returns ``(EpisodeState, StepOut)``.
     """
+    es = ep.engine
     if task.push_steps:
-        due, vel_xy = task.pushes(xp, ts, u)
+        due, vel_xy = task.pushes(xp, ep, u)
         es = engine.push(es, due, vel_xy)
     es, exploded = engine.step(es, actions)
-    ts, parts = task.evaluate(xp, ts, engine.state(es), exploded)
+    ep, parts = task.evaluate(xp, ep, engine.state(es), exploded)
     reset = parts["done"]
     if task.curriculum:
-        spawn = task.next_spawn(xp, ts, engine.spawn_level(es), reset, parts["terminated"], u)
-        es = engine.set_spawn_level(es, spawn)
-    es = engine.reset(es, reset)
-    ts = task.restart(xp, ts, reset, u)
+        ep = ep._replace(spawn=task.next_spawn(xp, ep, reset, parts["terminated"], u))
+    es = engine.reset(es, reset, ep.spawn)
+    ep = task.restart(xp, ep, reset, u)
     state = engine.state(es)
-    obs = task.observe(xp, task.full_state(state, ts), ts.commands, u)
+    obs = task.observe(xp, task.full_state(state, ep), ep.commands, u)
     finite = xp.isfinite(obs)
     bad_obs = ~xp.all(finite, -1)
-    ts = ts._replace(bad_obs=xp.where(bad_obs, ts.bad_obs * 0.0 + 1.0, ts.bad_obs * 0.0),  # same dtype as before
+    ep = ep._replace(engine=es, bad_obs=xp.where(bad_obs, ep.bad_obs * 0.0 + 1.0, ep.bad_obs * 0.0),  # same dtype
                      dof_vel=state["dof_vel"])
     parts["invalid"] = parts["invalid"] | bad_obs  # this sample is masked; the env restarts at the next step
     out = StepOut(obs=xp.where(finite, obs, 0.0), factors=engine.env_factors(es),
                   bad_obs_columns=xp.sum(xp.where(finite, 0.0, 1.0), 0), **parts)
-    return es, ts, out
+    return ep, out
 
 
-def episode_reset(task: Task, xp, engine: Engine, es, u):
-    """Every env fresh: ``(es, ts, obs, factors)`` at the start of training or evaluation."""
+def episode_reset(task: Task, xp, engine: Engine, es, u, spawn):
+    """Every env fresh on rings ``spawn`` (N,) float32: ``(EpisodeState, obs, factors)`` at the start of training
+    or evaluation (``es`` the engine state to start from; None for a stateful backend)."""
     like = engine.state(es)["base_height"]
-    es = engine.reset(es, xp.isfinite(like) | ~xp.isfinite(like))  # every env
+    es = engine.reset(es, xp.isfinite(like) | ~xp.isfinite(like), spawn)  # every env
     state = engine.state(es)
-    ts = task.initial(xp, u, state["base_height"], state["dof_vel"])
-    obs = task.observe(xp, task.full_state(state, ts), ts.commands, u)
-    return es, ts, obs, engine.env_factors(es)
+    ep = task.initial(xp, u, state["base_height"], state["dof_vel"], engine=es, spawn=spawn)
+    obs = task.observe(xp, task.full_state(state, ep), ep.commands, u)
+    return ep, obs, engine.env_factors(es)
 

@@ -1,7 +1,7 @@
 """The gait fields: the only schema fields with a memory, carried once, by the task layer, for every backend.
 
 A backend reports the engine's state (:data:`rewardspec.state.ENGINE_FIELDS`); the task layer adds
-:data:`rewardspec.state.GAIT_FIELDS` from its :class:`~rewardspec.task.episode.TaskState`:
+:data:`rewardspec.state.GAIT_FIELDS` from its :class:`~rewardspec.task.episode.EpisodeState`:
 
 * ``episode_time`` = the episode's length in policy steps x ``control.dt`` (0 after a reset);
 * ``foot_air_time``, ``foot_first_contact``: a :class:`Gait`, advanced once per policy step by

@@ -125,10 +125,9 @@ class MjxBackend:
         self._jit_init = jax.jit(self.core.init, compiler_options=options)
         self._jit_reset = jax.jit(self.core.reset, donate_argnums=donate, compiler_options=options)
         self._jit_apply_reset, self._jit_set_q, self._jit_observe = jits["apply_reset"], jits["set_q"], jits["observe"]
-        # the draw order of torch_mujoco (spawn rings, then reset: factors, init), so equal seeds draw equal states
-        levels = _common.sample_spawn_levels(self._rng, spec.terrain, self.num_envs).astype(np.int32)
+        # the draw order of torch_mujoco (per reset: factors, init), so equal seeds draw equal states
         key = jax.device_put(jax.random.PRNGKey(seed), self.device)
-        self._state = self._jit_init(key, jax.device_put(levels, self.device))
+        self._state = self._jit_init(key, jax.device_put(np.zeros(self.num_envs, np.float32), self.device))
         self._obs = None
         self.reset()
 
@@ -156,42 +155,32 @@ class MjxBackend:
         """``(N, 19)`` float32 JAX array, layout :data:`rewardspec.state.ENV_FACTOR_NAMES`."""
         return self._state.env_factors
 
-    @property
-    def spawn_level(self) -> np.ndarray:
-        """``(N,)`` int64 numpy copy: the ring each env spawns on at its next reset (assign to change it).
-
-        (The pure state keeps them as an int32 device array, ``env_state.spawn_level``.)"""
-        return np.asarray(self._state.spawn_level).astype(np.int64)
-
-    @spawn_level.setter
-    def spawn_level(self, levels) -> None:
-        import jax
-
-        try:
-            arr = _common.spawn_levels(self._host(levels), self.num_envs, self.spec.terrain).astype(np.int32)
-        except ValueError as exc:
-            raise BackendError(f"mjx: {exc}") from None
-        self._state = self._state._replace(spawn_level=jax.device_put(arr, self.device))
-
-    def reset(self, env_ids=None) -> None:
-        """Re-spawn ``env_ids`` (all if None) on ring ``spawn_level``: new env factors, init state + noise.
+    def reset(self, env_ids=None, spawn_level=None) -> None:
+        """Re-spawn ``env_ids`` (all if None) on rings ``spawn_level`` (one per env id, or one for all; 0 if None):
+        new env factors, init state + noise.
 
         ``sampler="numpy"``: ``_common``'s numpy draws, seeded like the other
         backends (equal seeds, equal draws), sent to the device.  ``"jax"``: the
         same distributions drawn inside one jitted call from each env's key (no
         host round trip; what a GPU trainer wants).
         """
-        ids = self._ids(env_ids)
+        import jax
+
+        try:
+            ids, levels = _common.reset_rings(self._ids(env_ids, unique=False), spawn_level, self.spec.terrain)
+        except ValueError as exc:
+            raise BackendError(f"mjx: {exc}") from None
         if ids.size == 0:
             return
         if self.sampler == "jax":
-            self._state = self._jit_reset(self._state, self._mask(ids))
+            rings = np.zeros(self.num_envs, np.float32)
+            rings[ids] = levels
+            self._state = self._jit_reset(self._state, self._mask(ids), jax.device_put(rings, self.device))
             self._obs = None
             return
         spec = self.spec
         factors = np.array(self._state.env_factors)
         factors[ids] = _common.sample_env_factors(self._rng, spec.randomization, spec.terrain, len(ids))
-        levels = np.asarray(self._state.spawn_level)[ids]
         init = _common.sample_init_state(self._rng, spec.init, spec.terrain, levels)
         qpos, qvel = self._host_q()
         self._fill_root(qpos, qvel, ids, init.pos, init.quat, init.lin_vel, init.ang_vel)
@@ -269,11 +258,12 @@ class MjxBackend:
             raise BackendError(f"mjx: {what} contains non-finite values")
         return a
 
-    def _ids(self, env_ids) -> np.ndarray:
+    def _ids(self, env_ids, unique: bool = True) -> np.ndarray:
         if env_ids is None:
             return np.arange(self.num_envs)
-        ids = np.unique(np.asarray(self._host(env_ids), dtype=np.int64).reshape(-1))
-        if ids.size and (ids[0] < 0 or ids[-1] >= self.num_envs):
+        ids = np.asarray(self._host(env_ids), dtype=np.int64).reshape(-1)
+        ids = np.unique(ids) if unique else ids
+        if ids.size and (ids.min() < 0 or ids.max() >= self.num_envs):
             raise BackendError(f"mjx: env_ids must lie in [0, {self.num_envs}), got {ids.tolist()}")
         return ids
 

@@ -9,7 +9,8 @@ Per-env functions (``vmap`` them over envs, as the batch functions do):
 Batch functions (leading env axis on every leaf), what the stateful backend jits:
 
 * ``core.init(key, spawn_level) -> state`` — every env fresh;
-* ``core.reset(state, mask) -> state`` — fresh envs where ``mask`` (bool ``(N,)``), others untouched;
+* ``core.reset(state, mask, spawn_level) -> state`` — fresh envs where ``mask`` (bool ``(N,)``) on their rings
+  ``spawn_level`` (``(N,)``, the task layer's), others untouched;
 * ``core.step(state, actions) -> (state, exploded)`` — step every env; ``exploded`` (bool ``(N,)``) marks
   the envs whose state went non-finite or ran away (the task layer ends and resets them);
 * ``core.observe(state) -> {field: (N, ...)}``.
@@ -43,7 +44,6 @@ class MjxEnvState(NamedTuple):
     last_actions: Any  # (12,) those of the previous step
     torques: Any  # (12,) PD torques of the last physics step
     env_factors: Any  # (19,) RMA env factors, layout state.ENV_FACTOR_NAMES
-    spawn_level: Any  # () int32 curriculum ring this env (re)spawns on
     rng: Any  # (2,) uint32 PRNG key of this env
 
 
@@ -85,7 +85,7 @@ class MjxCore:
         self.pyramidal = int(mj_model.opt.cone) == 0  # mjCONE_PYRAMIDAL (the default) or elliptic
 
     # ------------------------------------------------------------------ per env
-    def fresh(self, qpos, qvel, env_factors, spawn_level, rng):
+    def fresh(self, qpos, qvel, env_factors, rng):
         """One env at rest in ``qpos``/``qvel`` (MuJoCo layout) with zero actions, torques and warm start."""
         import jax.numpy as jnp
 
@@ -97,7 +97,6 @@ class MjxCore:
             last_actions=zeros,
             torques=zeros,
             env_factors=jnp.asarray(env_factors, jnp.float32),
-            spawn_level=jnp.asarray(spawn_level, jnp.int32),
             rng=rng,
         )
 
@@ -123,7 +122,7 @@ class MjxCore:
         factors = sampling.sample_env_factors(k_f, self.spec)
         pos, quat, lin, ang, dof = sampling.sample_init_state(k_s, self.spec, spawn_level)
         qpos, qvel = self.root_to_q(pos, quat, lin, ang, dof, jnp.zeros_like(dof))
-        return self.fresh(qpos, qvel, factors, spawn_level, key)
+        return self.fresh(qpos, qvel, factors, key)
 
     def step_one(self, state: MjxEnvState, actions) -> MjxEnvState:
         """One policy step of one env: PD torques recomputed every physics step, ``decimation`` MJX steps."""
@@ -158,18 +157,19 @@ class MjxCore:
         keys = jax.random.split(key, spawn_level.shape[0])
         return jax.vmap(self.reset_one)(keys, spawn_level)
 
-    def reset(self, state: MjxEnvState, mask):
-        """Fresh envs where ``mask`` (bool ``(N,)``) from each env's own key; other envs unchanged."""
+    def reset(self, state: MjxEnvState, mask, spawn_level):
+        """Fresh envs where ``mask`` (bool ``(N,)``) on rings ``spawn_level`` (``(N,)``, any real dtype: the task
+        layer's float32 rings are taken as they are) from each env's own key; other envs unchanged."""
         import jax
 
-        new = jax.vmap(self.reset_one)(state.rng, state.spawn_level)
+        new = jax.vmap(self.reset_one)(state.rng, spawn_level)
         return _where(mask, new, state)
 
     def apply_reset(self, state: MjxEnvState, mask, qpos, qvel, env_factors):
         """Fresh envs where ``mask`` with the given ``(N, nq)``/``(N, nv)``/``(N, 19)`` draws (host sampler)."""
         import jax
 
-        new = jax.vmap(self.fresh)(qpos, qvel, env_factors, state.spawn_level, state.rng)
+        new = jax.vmap(self.fresh)(qpos, qvel, env_factors, state.rng)
         return _where(mask, new, state)
 
     def step(self, state: MjxEnvState, actions):
@@ -223,6 +223,7 @@ class MjxCore:
         )
 
     def functional(self):
-        """``(reset_fn, step_fn, observe_fn)``: the batch functions, pure, for a trainer's own jit."""
+        """``(reset_fn(state, mask, spawn_level), step_fn, observe_fn)``: the batch functions, pure, for a trainer's
+        own jit."""
         return self.reset, self.step, self.observe
 

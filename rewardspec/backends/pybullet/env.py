@@ -92,8 +92,7 @@ class PyBulletBackend:
         self._inertial_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
         self._quat_ref = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))  # base_quat's sign follows this (see _read_bases)
         self._mj_order = None  # canonical -> MuJoCo qpos order, built on the first qpos() call
-        # draw order (spawn levels, then per reset: factors, init state) as torch_mujoco: equal seeds, equal envs
-        self._spawn = _common.sample_spawn_levels(self._rng, spec.terrain, n)
+        # draw order (per reset: factors, init state) as torch_mujoco: equal seeds, equal envs
         self._stepped = np.zeros(n, bool)  # envs stepped since their reset (else foot_force is 0)
         self._cache = None  # state() dict, until the next change
         self._raw = None  # (N, 13) raw PyBullet base states read since the last change
@@ -111,27 +110,16 @@ class PyBulletBackend:
         """``(N, 19)`` float32 torch tensor, layout :data:`rewardspec.state.ENV_FACTOR_NAMES`."""
         return self._torch.as_tensor(self._factors, dtype=self._torch.float32).to(self.device)
 
-    @property
-    def spawn_level(self) -> np.ndarray:
-        """``(N,)`` int64 numpy copy: the ring each env spawns on at its next reset (assign to change it)."""
-        return self._spawn.copy()
-
-    @spawn_level.setter
-    def spawn_level(self, levels) -> None:
-        try:
-            self._spawn = _common.spawn_levels(levels, self.num_envs, self.spec.terrain)
-        except ValueError as exc:
-            raise BackendError(f"pybullet: {exc}") from None
-
     # ------------------------------------------------------------------ helpers
-    def _ids(self, env_ids) -> np.ndarray:
-        """``env_ids`` (None, list, numpy or torch) -> sorted unique int64 numpy indices."""
+    def _ids(self, env_ids, unique: bool = True) -> np.ndarray:
+        """``env_ids`` (None, list, numpy or torch) -> sorted unique int64 indices (as given unless ``unique``)."""
         if env_ids is None:
             return np.arange(self.num_envs)
         if isinstance(env_ids, self._torch.Tensor):
             env_ids = env_ids.detach().cpu().numpy()
-        ids = np.unique(np.asarray(env_ids, dtype=np.int64).reshape(-1))
-        if ids.size and (ids[0] < 0 or ids[-1] >= self.num_envs):
+        ids = np.asarray(env_ids, dtype=np.int64).reshape(-1)
+        ids = np.unique(ids) if unique else ids
+        if ids.size and (ids.min() < 0 or ids.max() >= self.num_envs):
             raise BackendError(f"pybullet: env_ids must lie in [0, {self.num_envs}), got {ids.tolist()}")
         return ids
 
@@ -154,9 +142,13 @@ class PyBulletBackend:
         self._inertial_pos[:], self._inertial_quat[:] = pos, frames.xyzw_to_wxyz(quat_xyzw)
 
     # -------------------------------------------------------------- simulation
-    def reset(self, env_ids=None) -> None:
-        """Re-spawn envs ``env_ids`` (all if None) on ring ``spawn_level``: new env factors, init state + noise."""
-        ids = self._ids(env_ids)
+    def reset(self, env_ids=None, spawn_level=None) -> None:
+        """Re-spawn envs ``env_ids`` (all if None) on rings ``spawn_level`` (one per env id, or one for all; 0 if
+        None): new env factors, init state + noise."""
+        try:
+            ids, levels = _common.reset_rings(self._ids(env_ids, unique=False), spawn_level, self.spec.terrain)
+        except ValueError as exc:
+            raise BackendError(f"pybullet: {exc}") from None
         if ids.size == 0:
             return
         spec = self.spec
@@ -164,7 +156,6 @@ class PyBulletBackend:
         self._factors[ids] = f
         self._group.set_factors(ids, f[:, _common.FRICTION], f[:, _common.PAYLOAD], f[:, _common.COM])
         self._sync_inertial()
-        levels = self._spawn[ids]
         init = _common.sample_init_state(self._rng, spec.init, spec.terrain, levels)
         self.set_root_state(init.pos, init.quat, init.lin_vel, init.ang_vel, env_ids=ids)
         self.set_dof_state(init.dof_pos, init.dof_vel, env_ids=ids)

@@ -149,7 +149,6 @@ class TorchMujocoBackend:
         self._torques = np.zeros((n, NUM_JOINTS))
         self._kp_eff = np.zeros((n, NUM_JOINTS))
         self._kd_eff = np.zeros((n, NUM_JOINTS))
-        self._spawn_level = C.sample_spawn_levels(self._rng, spec.terrain, n)
         self.reset()
 
     # ------------------------------------------------------------------ properties
@@ -159,18 +158,6 @@ class TorchMujocoBackend:
         """``(N, 19)`` float32 privileged factors, layout :data:`rewardspec.state.ENV_FACTOR_NAMES`."""
         t = torch.from_numpy(self._factors32)
         return t if self.device.type == "cpu" else t.to(self.device)
-
-    @property
-    def spawn_level(self) -> np.ndarray:
-        """``(N,)`` int64 numpy copy: the ring each env spawns on at its next reset (assign to change it)."""
-        return self._spawn_level.copy()
-
-    @spawn_level.setter
-    def spawn_level(self, value) -> None:
-        try:
-            self._spawn_level = C.spawn_levels(value, self.num_envs, self._terrain)
-        except ValueError as exc:
-            raise BackendError(f"{self.name}: {exc}") from None
 
     # ------------------------------------------------------------------ helpers
 
@@ -225,9 +212,13 @@ class TorchMujocoBackend:
 
     # ------------------------------------------------------------------ API
 
-    def reset(self, env_ids=None) -> None:
-        """Re-spawn ``env_ids`` (all if None): new env factors, spec init state + noise on ring ``spawn_level``."""
-        ids = self._ids(env_ids)
+    def reset(self, env_ids=None, spawn_level=None) -> None:
+        """Re-spawn ``env_ids`` (all if None): new env factors, spec init state + noise on rings ``spawn_level``
+        (one per env id, or one for all; 0 if None)."""
+        try:
+            ids, levels = C.reset_rings(self._ids(env_ids), spawn_level, self._terrain)
+        except ValueError as exc:
+            raise BackendError(f"{self.name}: {exc}") from None
         if ids.size == 0:
             return
         k = ids.size
@@ -235,7 +226,7 @@ class TorchMujocoBackend:
         self._factors32[ids] = self._factors[ids]
         self._kp_eff[ids], self._kd_eff[ids] = C.pd_gains(self._control, self._factors[ids])
         self._apply_factors(ids)
-        s = C.sample_init_state(self._rng, self.spec.init, self._terrain, self._spawn_level[ids])
+        s = C.sample_init_state(self._rng, self.spec.init, self._terrain, levels)
         self._state[ids] = 0.0
         self._write_root(ids, s.pos, s.quat, s.lin_vel, s.ang_vel)
         self._qpos[_rows_cols(ids, self._qi)] = s.dof_pos
