@@ -43,7 +43,7 @@ from rewardspec.task.gait import advance_gait, gait_fields, gait_reset
 
 DEFAULT_BACKENDS = tuple(BACKENDS)
 REFERENCE_ORDER = ("torch_mujoco", "mjx", "pybullet")
-HISTORY = ("torques", "actions", "last_actions", "foot_force", *schema.GAIT_FIELDS)
+HISTORY = ("torques", "actions", "foot_force", *schema.GAIT_FIELDS)
 """Fields that remember earlier steps (the last physics step's torques and contact solution among them), not part
 of a set state: skipped in check 1, drawn at random for check 2, compared in check 3's rollout."""
 CONTACT_FORCE_N = 1.0  # an engine contact counts when its normal force exceeds this (the schema's threshold)
@@ -268,12 +268,12 @@ def check_rollout(make, spec, names, reference: str, n: int, seconds: float, bar
         set_state(b, init)
         frames, agree, exploded = [], [], 0
         start = {k: to_numpy(v).astype(np.float32) for k, v in b.state().items()}
-        gait, dof_vel = gait_reset(np, start["dof_vel"]), start["dof_vel"]
+        gait, dof_vel, last = gait_reset(np, start["dof_vel"]), start["dof_vel"], start["actions"]
         for t in range(steps):
             exploded += int(to_numpy(b.step(actions[t])).sum())  # counted, not reset: the traces say the rest
             st = {k: to_numpy(v) for k, v in b.state().items()}
-            gait = advance_gait(np, gait, st["foot_contact"], dof_vel, spec.control.dt)  # the task layer's rule
-            dof_vel = st["dof_vel"]
+            gait = advance_gait(np, gait, st["foot_contact"], dof_vel, last, spec.control.dt)  # the task layer's rule
+            dof_vel, last = st["dof_vel"], st["actions"]
             frames.append({**st, **gait_fields(gait, np.float32(t + 1), spec.control.dt)})
             if hasattr(b, "engine_feet"):  # PyBullet: its own contact forces vs the geometric foot_contact
                 agree.append((b.engine_feet()[1] > CONTACT_FORCE_N) == (frames[-1]["foot_contact"] > 0.5))

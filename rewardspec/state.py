@@ -130,7 +130,9 @@ _FIELDS: tuple[Field, ...] = (
 FIELDS: dict[str, Field] = {f.name: f for f in _FIELDS}
 """Every state field by name: what a spec's rewards, terminations and observation read."""
 
-GAIT_FIELDS: tuple[str, ...] = ("episode_time", "foot_air_time", "foot_first_contact", "last_dof_vel")
+GAIT_FIELDS: tuple[str, ...] = (
+    "episode_time", "foot_air_time", "foot_first_contact", "last_dof_vel", "last_actions",
+)
 """The fields with a memory of earlier steps: the task layer carries them once for every backend, clears them
 on reset and advances them once per policy step (:mod:`rewardspec.task.gait`)."""
 

@@ -96,13 +96,14 @@ def test_advance_gait_is_the_hand_rule_in_every_array_module():
     for xp, conv in ((np, np.asarray), (torch, torch.from_numpy), (jnp, jnp.asarray)):
         gait = G.gait_reset(xp, conv(dof_vel[0]))
         for k in range(len(contacts)):
-            gait = G.advance_gait(xp, gait, conv(contacts[k]), conv(dof_vel[k]), dt)
+            gait = G.advance_gait(xp, gait, conv(contacts[k]), conv(dof_vel[k]), conv(-dof_vel[k]), dt)
             got = {n: np.asarray(v) for n, v in G.gait_fields(gait, conv(np.full(1, k + 1.0, np.float32)), dt).items()}
             assert all(g.dtype == np.float32 for g in got.values()), xp.__name__
             np.testing.assert_allclose(got["episode_time"], (k + 1) * dt, rtol=1e-6)
             np.testing.assert_allclose(got["foot_air_time"], air[k], rtol=1e-6, err_msg=f"{xp.__name__} step {k + 1}")
             np.testing.assert_array_equal(got["foot_first_contact"], first[k])
             np.testing.assert_array_equal(got["last_dof_vel"], dof_vel[k])
+            np.testing.assert_array_equal(got["last_actions"], -dof_vel[k])
         gait = G.restart_gait(xp, gait, conv(np.array([True])))
         assert all(not np.asarray(g).any() for g in gait)
 
@@ -125,7 +126,6 @@ def test_foot_vel_is_mujocos_foot_geom_velocity():
     ours = C.canonical_state(
         np, Terrain(), base_pos=pos, base_quat=quat, base_lin_vel=C.world_to_body(np, quat, lin),
         base_ang_vel=ang_body, dof_pos=dof, dof_vel=dof_vel, default_dof_pos=z12, torques=z12, actions=z12,
-        last_actions=z12,
     )["foot_vel"]  # fmt: skip
     assert ours.shape == (n, 4, 3)
     res = np.zeros(6)

@@ -111,7 +111,7 @@ def test_reset_state_is_the_spec_init_pose(backend):
     assert np.abs(s["base_lin_vel"]).max() <= np.sqrt(3) * init.base_vel_noise + 1e-6
     # the lowest foot sphere rests STAND_CLEARANCE above the ground
     np.testing.assert_allclose(s["foot_height"].min(axis=1), a1.FOOT_RADIUS + a1.STAND_CLEARANCE, atol=0.06)
-    for name in ("actions", "last_actions", "torques"):
+    for name in ("actions", "torques"):
         assert (s[name] == 0).all(), name
 
 
@@ -128,7 +128,7 @@ def test_many_steps_and_resets_stay_finite(backend):
     assert all(np.isfinite(np.asarray(x)).all() for x in leaves if jnp.issubdtype(x.dtype, jnp.floating))
 
 
-def test_step_records_actions_last_actions_and_clipped_torques(backend):
+def test_step_records_clipped_actions_and_torques(backend):
     backend.reset()
     a1_ = np.full((N, 12), 0.5, np.float32)
     a2 = np.full((N, 12), 500.0, np.float32)  # clipped to clip_actions, torques clipped to torque_limit
@@ -136,7 +136,7 @@ def test_step_records_actions_last_actions_and_clipped_torques(backend):
     backend.step(a2)
     s = np_state(backend)
     ctrl = backend.spec.control
-    np.testing.assert_allclose(s["last_actions"], 0.5)
+    assert "last_actions" not in s  # the task layer's (EpisodeState), not the engine's
     np.testing.assert_allclose(s["actions"], ctrl.clip_actions)
     assert np.abs(s["torques"]).max() <= ctrl.torque_limit + 1e-4
     np.testing.assert_allclose(np.abs(s["torques"]), ctrl.torque_limit, rtol=1e-6)  # saturated everywhere
@@ -278,7 +278,7 @@ def test_reset_by_mask_only_touches_masked_envs(backend):
     for a, b in zip(jax.tree_util.tree_leaves(after), jax.tree_util.tree_leaves(before), strict=True):
         np.testing.assert_array_equal(a[keep], b[keep])
     assert not np.allclose(after.env_factors[fresh], before.env_factors[fresh])
-    assert (after.actions[fresh] == 0).all() and (after.last_actions[fresh] == 0).all()
+    assert (after.actions[fresh] == 0).all()
     assert (after.actions[keep] != 0).all()
     z = after.data.qpos[fresh, 2]
     np.testing.assert_allclose(z, a1.standing_height(backend.spec.init), atol=1e-6)
@@ -380,8 +380,7 @@ def test_jax_reset_draws_fresh_envs_in_jit(backend):
     np.testing.assert_array_equal(np.asarray(new.data.qpos)[[1, 3]], np.asarray(st.data.qpos)[[1, 3]])
     assert not np.allclose(np.asarray(new.env_factors)[[0, 2]], np.asarray(st.env_factors)[[0, 2]])
     assert not np.array_equal(np.asarray(new.rng)[[0, 2]], np.asarray(st.rng)[[0, 2]])
-    for fresh, old in zip((new.actions, new.last_actions, new.torques), (st.actions, st.last_actions, st.torques),
-                          strict=True):  # carried fields cleared where masked, kept elsewhere
+    for fresh, old in zip((new.actions, new.torques), (st.actions, st.torques), strict=True):  # cleared where masked
         assert not np.asarray(fresh)[[0, 2]].any()
         np.testing.assert_array_equal(np.asarray(fresh)[[1, 3]], np.asarray(old)[[1, 3]])
     # the stateful reset with sampler="jax" (the GPU default) runs the same in-jit draws by mask

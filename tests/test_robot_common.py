@@ -95,7 +95,7 @@ def test_init_states_on_the_pit_put_the_feet_on_their_ring_with_random_yaw():
     st = C.canonical_state(
         np, PIT, base_pos=nominal.pos.astype(np.float32), base_quat=nominal.quat.astype(np.float32),
         base_lin_vel=z3, base_ang_vel=z3, dof_pos=nominal.dof_pos.astype(np.float32), dof_vel=z12,
-        default_dof_pos=z12, torques=z12, actions=z12, last_actions=z12,
+        default_dof_pos=z12, torques=z12, actions=z12,
     )  # fmt: skip
     assert not st["undesired_contacts"].any()  # knees and calves clear of the next riser
     np.testing.assert_array_equal(T.level_at(np, s.pos[:, 0], s.pos[:, 1], PIT), levels)  # the trunk too
@@ -167,7 +167,7 @@ def _state(xp, conv, pos, quat, dof):
     return C.canonical_state(
         xp, PIT, base_pos=conv(pos), base_quat=conv(quat), base_lin_vel=conv(np.ones((n, 3), np.float32)),
         base_ang_vel=conv(np.ones((n, 3), np.float32)), dof_pos=conv(dof), dof_vel=conv(z), default_dof_pos=conv(z),
-        torques=conv(z), actions=conv(z), last_actions=conv(z),
+        torques=conv(z), actions=conv(z),
     )  # fmt: skip
 
 

@@ -151,8 +151,7 @@ def test_pd_torques_match_the_law_by_hand():
         d.ctrl[a1.actuator_indices(m)] = 0.3 * np.clip(a[i], -100, 100) + q0
         mujoco.mj_forward(m, d)
         np.testing.assert_allclose(d.actuator_force[a1.actuator_indices(m)], exact[i], rtol=1e-12, atol=1e-12)
-    env.step(np.zeros((4, 12)))
-    np.testing.assert_allclose(env.state()["last_actions"].numpy(), a, atol=1e-6)
+    assert "last_actions" not in env.state()  # the task layer's memory (EpisodeState), not the engine's
     env.close()
 
 

@@ -282,7 +282,6 @@ def canonical_state(
     default_dof_pos,
     torques,
     actions,
-    last_actions,
     foot_force=None,
 ):
     """Every :data:`rewardspec.state.ENGINE_FIELDS` entry from the raw root/joint state (float32 in, same out).
@@ -335,7 +334,6 @@ def canonical_state(
         "default_dof_pos": default_dof_pos,
         "torques": torques,
         "actions": actions,
-        "last_actions": last_actions,
         "foot_contact": _touching(xp, foot_height),
         "foot_height": foot_height,
         "foot_vel": foot_vel,

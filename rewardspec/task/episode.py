@@ -65,8 +65,9 @@ class EpisodeState(NamedTuple):
     episode_terms: Any  # (N, T) per-term sums of term * dt so far
     episode_max_level: Any  # (N,) highest terrain level reached this episode
     bad_obs: Any  # (N,) 1.0 where the last observation was non-finite: reset at the next step
-    gait: Gait  # (N, ...) foot air time / first contact and last_dof_vel (episode_time is episode_length * dt)
+    gait: Gait  # (N, ...) foot air time / first contact, last_dof_vel, last_actions (episode_time: length * dt)
     dof_vel: Any  # (N, 12) joint velocities after the last step's resets: the next step's last_dof_vel
+    actions: Any  # (N, 12) clipped actions after the last step's resets (0 where reset): the next last_actions
     spawn: Any  # (N,) the curriculum ring each env spawns on at its next reset (whole numbers, float32)
 
 
@@ -173,9 +174,9 @@ class Task:
         return xp.floor(self.draws(u, "ring")[:, 0] * (self.max_init_level + 1.0))
 
     def initial(self, xp, u, like, dof_vel=None, engine=None, spawn=None):
-        """An :class:`EpisodeState` of fresh episodes; ``u`` (N, num_uniforms), ``like`` any (N,) float array,
-        ``dof_vel`` (N, 12) the fresh envs' joint velocities (default 0), ``engine`` their engine state,
-        ``spawn`` (N,) their rings (default 0)."""
+        """An :class:`EpisodeState` of fresh episodes (no actions yet); ``u`` (N, num_uniforms), ``like`` any (N,)
+        float array, ``dof_vel`` (N, 12) the fresh envs' joint velocities (default 0), ``engine`` their engine
+        state, ``spawn`` (N,) their rings (default 0)."""
         zero = like * 0.0
         if dof_vel is None:
             dof_vel = zero[:, None] + const(xp, zero, [0.0] * NUM_JOINTS)
@@ -189,6 +190,7 @@ class Task:
             bad_obs=zero,
             gait=gait_reset(xp, dof_vel),
             dof_vel=dof_vel,
+            actions=dof_vel * 0.0,
             spawn=zero if spawn is None else spawn,
         )
 
@@ -238,7 +240,7 @@ class Task:
         """
         commands = self.command_dict(ep.commands)
         length = ep.episode_length + 1.0
-        gait = advance_gait(xp, ep.gait, state["foot_contact"], ep.dof_vel, self.dt)
+        gait = advance_gait(xp, ep.gait, state["foot_contact"], ep.dof_vel, ep.actions, self.dt)
         state = {**state, **gait_fields(gait, length, self.dt)}
         _, terms = self.compiled.reward(state, commands)
         if self.term_names:
@@ -335,7 +337,7 @@ def episode_step(task: Task, xp, engine: Engine, ep: EpisodeState, actions, u):
     finite = xp.isfinite(obs)
     bad_obs = ~xp.all(finite, -1)
     ep = ep._replace(engine=es, bad_obs=xp.where(bad_obs, ep.bad_obs * 0.0 + 1.0, ep.bad_obs * 0.0),  # same dtype
-                     dof_vel=state["dof_vel"])
+                     dof_vel=state["dof_vel"], actions=state["actions"])
     parts["invalid"] = parts["invalid"] | bad_obs  # this sample is masked; the env restarts at the next step
     out = StepOut(obs=xp.where(finite, obs, 0.0), factors=engine.env_factors(es),
                   bad_obs_columns=xp.sum(xp.where(finite, 0.0, 1.0), 0), **parts)

@@ -7,7 +7,9 @@ A backend reports the engine's state (:data:`rewardspec.state.ENGINE_FIELDS`); t
 * ``foot_air_time``, ``foot_first_contact``: a :class:`Gait`, advanced once per policy step by
   :func:`advance_gait` on the engine's new ``foot_contact``, zero after a reset;
 * ``last_dof_vel``: the joint velocities at the start of this policy step (0 after a reset, as
-  legged_gym resets it; the spec's spawns are at rest).
+  legged_gym resets it; the spec's spawns are at rest);
+* ``last_actions``: the (clipped) actions of the previous policy step (0 after a reset, as legged_gym
+  resets it); the engine reports only this step's ``actions``.
 
 Any array module ``xp`` (numpy, torch, jax.numpy).
 """
@@ -25,20 +27,22 @@ class Gait(NamedTuple):
     foot_air_time: object  # (N, 4) seconds since the foot's last contact (or the reset); the flight on touchdown
     foot_first_contact: object  # (N, 4) 1.0 on the step a foot touches down
     last_dof_vel: object  # (N, 12) joint velocities at the start of this policy step
+    last_actions: object  # (N, 12) clipped actions of the previous policy step
 
 
 def gait_reset(xp, dof_vel) -> Gait:
     """The gait of fresh envs: zeros with the env count, dtype (and device) of ``dof_vel`` ``(N, 12)``."""
     zero = xp.zeros_like(dof_vel)
-    return Gait(zero[:, :NUM_LEGS], zero[:, :NUM_LEGS], zero)
+    return Gait(zero[:, :NUM_LEGS], zero[:, :NUM_LEGS], zero, zero)
 
 
-def advance_gait(xp, prev: Gait, foot_contact, dof_vel, dt: float) -> Gait:
+def advance_gait(xp, prev: Gait, foot_contact, dof_vel, last_actions, dt: float) -> Gait:
     """The gait after one policy step of ``dt`` seconds (``control.dt``), any batch shape.
 
     ``foot_contact`` ``(..., 4)`` (0/1) is the contact after this step's physics;
     ``dof_vel`` ``(..., 12)`` the joint velocities at its start (the previous
-    step's).  A foot was in the air on the previous step when its air time is
+    step's) and ``last_actions`` ``(..., 12)`` the previous step's clipped
+    actions.  A foot was in the air on the previous step when its air time is
     positive and it did not just touch down; the reset counts as a contact (as
     in legged_gym, whose air time starts at 0).  Then, per foot:
 
@@ -59,6 +63,7 @@ def advance_gait(xp, prev: Gait, foot_contact, dof_vel, dt: float) -> Gait:
         foot_air_time=xp.where(touching & ~was_in_air, zero, flight),
         foot_first_contact=xp.where(touching & was_in_air, zero + 1.0, zero),
         last_dof_vel=dof_vel,
+        last_actions=last_actions,
     )
 
 

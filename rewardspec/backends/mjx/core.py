@@ -40,8 +40,7 @@ class MjxEnvState(NamedTuple):
     """Everything that changes during a rollout, per env (batched: a leading env axis on every leaf)."""
 
     data: Any  # mjx.Data: qpos, qvel, warm start, ...
-    actions: Any  # (12,) clipped policy actions of this step
-    last_actions: Any  # (12,) those of the previous step
+    actions: Any  # (12,) clipped policy actions of this step (the previous step's are the task layer's)
     torques: Any  # (12,) PD torques of the last physics step
     env_factors: Any  # (19,) RMA env factors, layout state.ENV_FACTOR_NAMES
     rng: Any  # (2,) uint32 PRNG key of this env
@@ -94,7 +93,6 @@ class MjxCore:
         return MjxEnvState(
             data=data,
             actions=zeros,
-            last_actions=zeros,
             torques=zeros,
             env_factors=jnp.asarray(env_factors, jnp.float32),
             rng=rng,
@@ -143,7 +141,7 @@ class MjxCore:
             return mjx.step(m, d), tau
 
         data, taus = jax.lax.scan(physics, data, None, length=int(ctrl.decimation))
-        return state._replace(data=data, actions=a, last_actions=state.actions, torques=taus[-1])
+        return state._replace(data=data, actions=a, torques=taus[-1])
 
     def observe_one(self, state: MjxEnvState) -> dict:
         """The engine fields of one env (no env axis)."""
@@ -218,7 +216,6 @@ class MjxCore:
             default_dof_pos=jnp.broadcast_to(self.default_dof_pos, (n, self.default_dof_pos.shape[0])),
             torques=state.torques,
             actions=state.actions,
-            last_actions=state.last_actions,
             foot_force=mjx_model.foot_forces(state.data, lay.foot_geoms, self.pyramidal),
         )
 

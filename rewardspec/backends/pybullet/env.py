@@ -86,7 +86,7 @@ class PyBulletBackend:
             self._group = Worlds(self.num_envs, world_kwargs)
         n, j = self.num_envs, schema.NUM_JOINTS
         self._q, self._qd = np.zeros((n, j)), np.zeros((n, j))
-        self._torques, self._actions, self._last_actions = np.zeros((n, j)), np.zeros((n, j)), np.zeros((n, j))
+        self._torques, self._actions = np.zeros((n, j)), np.zeros((n, j))
         self._factors = np.ones((n, schema.NUM_ENV_FACTORS))  # drawn by reset() below
         self._inertial_pos = np.zeros((n, 3))
         self._inertial_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
@@ -159,7 +159,7 @@ class PyBulletBackend:
         init = _common.sample_init_state(self._rng, spec.init, spec.terrain, levels)
         self.set_root_state(init.pos, init.quat, init.lin_vel, init.ang_vel, env_ids=ids)
         self.set_dof_state(init.dof_pos, init.dof_vel, env_ids=ids)
-        for buf in (self._torques, self._actions, self._last_actions):
+        for buf in (self._torques, self._actions):
             buf[ids] = 0.0
         self._stepped[ids] = False  # Bullet still holds the last episode's contact points
 
@@ -184,7 +184,6 @@ class PyBulletBackend:
         )
         self._q[:], self._qd[:] = q, qd
         self._torques = np.clip(kp * (target - q_last) - kd * qd_last, -limit, limit)
-        self._last_actions = self._actions
         self._actions = a
         self._stepped[:] = True
         self._invalidate()
@@ -231,7 +230,6 @@ class PyBulletBackend:
                 default_dof_pos=np.broadcast_to(self._q0, self._q.shape),
                 torques=self._torques,
                 actions=self._actions,
-                last_actions=self._last_actions,
                 foot_force=np.where(self._stepped[:, None], self._group.foot_forces(), 0.0),
             )
             self._cache = {  # fresh float32 copies: callers may write to them

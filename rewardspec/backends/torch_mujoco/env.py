@@ -145,7 +145,6 @@ class TorchMujocoBackend:
         self._factors = np.ones((n, NUM_ENV_FACTORS))
         self._factors32 = np.ones((n, NUM_ENV_FACTORS), dtype=np.float32)
         self._actions = np.zeros((n, NUM_JOINTS))
-        self._last_actions = np.zeros((n, NUM_JOINTS))
         self._torques = np.zeros((n, NUM_JOINTS))
         self._kp_eff = np.zeros((n, NUM_JOINTS))
         self._kd_eff = np.zeros((n, NUM_JOINTS))
@@ -231,7 +230,7 @@ class TorchMujocoBackend:
         self._write_root(ids, s.pos, s.quat, s.lin_vel, s.ang_vel)
         self._qpos[_rows_cols(ids, self._qi)] = s.dof_pos
         self._qvel[_rows_cols(ids, self._vi)] = s.dof_vel
-        for buf in (self._actions, self._last_actions, self._torques, self._foot_force):
+        for buf in (self._actions, self._torques, self._foot_force):
             buf[ids] = 0.0
 
     def set_root_state(self, pos, quat_wxyz, lin_vel_world, ang_vel_world, env_ids=None) -> None:
@@ -267,7 +266,6 @@ class TorchMujocoBackend:
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.num_envs, NUM_JOINTS):
             raise BackendError(f"{self.name}: actions must have shape ({self.num_envs}, {NUM_JOINTS}), got {a.shape}")
-        self._last_actions[:] = self._actions
         self._actions[:] = C.clip_actions(np, a, self._control)  # the one clip: stored and reported clipped
         target = C.pd_targets(np, self._actions, self._q0, self._control)
         dec = self._ctrl.shape[1]
@@ -309,7 +307,6 @@ class TorchMujocoBackend:
             default_dof_pos=self._q0_32.copy(),  # callers may write into the returned tensors
             torques=self._torques.astype(np.float32),
             actions=self._actions.astype(np.float32),
-            last_actions=self._last_actions.astype(np.float32),
             foot_force=self._foot_force.astype(np.float32),
         )
         out = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in out.items()}
