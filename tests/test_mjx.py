@@ -11,6 +11,7 @@ import torch
 
 from rewardspec import state as schema
 from rewardspec.backends import BackendError, _common, make, to_torch
+from rewardspec.backends.mjx import model as mjx_model
 from rewardspec.backends.mjx import sampling
 from rewardspec.robot import a1
 from rewardspec.spec import Control, Init, Randomization, Spec, Terrain
@@ -226,7 +227,7 @@ def test_env_factors_in_ranges_and_batched_model_fields_follow_them(backend):
     lo, hi = sampling.env_factor_bounds(backend.spec)
     assert (f >= lo - 1e-6).all() and (f <= hi + 1e-6).all()
     assert (f.std(axis=0)[hi > lo] > 0).all()  # every randomised factor differs across envs
-    model, in_axes = backend.batched_model()
+    model, in_axes = mjx_model.batched_model(backend.core.mx, backend.layout, backend.env_state.env_factors)
     lay, m0 = backend.layout, backend.mj_model
     np.testing.assert_allclose(np.asarray(model.geom_friction)[:, lay.foot_geoms, 0], np.repeat(f[:, :1], 4, 1))
     np.testing.assert_allclose(np.asarray(model.body_mass)[:, lay.trunk], m0.body_mass[lay.trunk] + f[:, 1], rtol=1e-6)

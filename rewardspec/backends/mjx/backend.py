@@ -239,10 +239,6 @@ class MjxBackend:
         """``(N, 19)`` float64 numpy in MuJoCo layout (free joint pos, quat wxyz, joints in model order)."""
         return np.asarray(self._state.data.qpos, dtype=np.float64)
 
-    def batched_model(self):
-        """``(mjx.Model, in_axes)`` with the per-env randomised fields (see :func:`model.batched_model`)."""
-        return mjx_model.batched_model(self.core.mx, self.layout, self._state.env_factors)
-
     # ------------------------------------------------------------------ helpers
     @staticmethod
     def _host(x) -> np.ndarray:
