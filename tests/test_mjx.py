@@ -11,6 +11,7 @@ import torch
 
 from rewardspec import state as schema
 from rewardspec.backends import BackendError, _common, make, to_torch
+from rewardspec.backends.mjx import model as mjx_model
 from rewardspec.backends.mjx import sampling
 from rewardspec.robot import a1
 from rewardspec.spec import Control, Init, Randomization, Spec, Terrain
@@ -111,7 +112,7 @@ def test_reset_state_is_the_spec_init_pose(backend):
     assert np.abs(s["base_lin_vel"]).max() <= np.sqrt(3) * init.base_vel_noise + 1e-6
     # the lowest foot sphere rests STAND_CLEARANCE above the ground
     np.testing.assert_allclose(s["foot_height"].min(axis=1), a1.FOOT_RADIUS + a1.STAND_CLEARANCE, atol=0.06)
-    for name in ("actions", "last_actions", "torques"):
+    for name in ("actions", "torques"):
         assert (s[name] == 0).all(), name
 
 
@@ -128,7 +129,7 @@ def test_many_steps_and_resets_stay_finite(backend):
     assert all(np.isfinite(np.asarray(x)).all() for x in leaves if jnp.issubdtype(x.dtype, jnp.floating))
 
 
-def test_step_records_actions_last_actions_and_clipped_torques(backend):
+def test_step_records_clipped_actions_and_torques(backend):
     backend.reset()
     a1_ = np.full((N, 12), 0.5, np.float32)
     a2 = np.full((N, 12), 500.0, np.float32)  # clipped to clip_actions, torques clipped to torque_limit
@@ -136,7 +137,7 @@ def test_step_records_actions_last_actions_and_clipped_torques(backend):
     backend.step(a2)
     s = np_state(backend)
     ctrl = backend.spec.control
-    np.testing.assert_allclose(s["last_actions"], 0.5)
+    assert "last_actions" not in s  # the task layer's (EpisodeState), not the engine's
     np.testing.assert_allclose(s["actions"], ctrl.clip_actions)
     assert np.abs(s["torques"]).max() <= ctrl.torque_limit + 1e-4
     np.testing.assert_allclose(np.abs(s["torques"]), ctrl.torque_limit, rtol=1e-6)  # saturated everywhere
@@ -226,7 +227,7 @@ def test_env_factors_in_ranges_and_batched_model_fields_follow_them(backend):
     lo, hi = sampling.env_factor_bounds(backend.spec)
     assert (f >= lo - 1e-6).all() and (f <= hi + 1e-6).all()
     assert (f.std(axis=0)[hi > lo] > 0).all()  # every randomised factor differs across envs
-    model, in_axes = backend.batched_model()
+    model, in_axes = mjx_model.batched_model(backend.core.mx, backend.layout, backend.env_state.env_factors)
     lay, m0 = backend.layout, backend.mj_model
     np.testing.assert_allclose(np.asarray(model.geom_friction)[:, lay.foot_geoms, 0], np.repeat(f[:, :1], 4, 1))
     np.testing.assert_allclose(np.asarray(model.body_mass)[:, lay.trunk], m0.body_mass[lay.trunk] + f[:, 1], rtol=1e-6)
@@ -278,7 +279,7 @@ def test_reset_by_mask_only_touches_masked_envs(backend):
     for a, b in zip(jax.tree_util.tree_leaves(after), jax.tree_util.tree_leaves(before), strict=True):
         np.testing.assert_array_equal(a[keep], b[keep])
     assert not np.allclose(after.env_factors[fresh], before.env_factors[fresh])
-    assert (after.actions[fresh] == 0).all() and (after.last_actions[fresh] == 0).all()
+    assert (after.actions[fresh] == 0).all()
     assert (after.actions[keep] != 0).all()
     z = after.data.qpos[fresh, 2]
     np.testing.assert_allclose(z, a1.standing_height(backend.spec.init), atol=1e-6)
@@ -374,14 +375,13 @@ def test_jax_reset_draws_fresh_envs_in_jit(backend):
     reset_fn = jax.jit(backend.functional()[0])
     st = backend.env_state
     mask = jnp.array([True, False, True, False])
-    new = reset_fn(st, mask)
+    new = reset_fn(st, mask, jnp.zeros(N))
     obs = backend.core.observe(new)
     np.testing.assert_allclose(np.asarray(obs["base_pos"])[[0, 2], 2], a1.standing_height(backend.spec.init), atol=1e-6)
     np.testing.assert_array_equal(np.asarray(new.data.qpos)[[1, 3]], np.asarray(st.data.qpos)[[1, 3]])
     assert not np.allclose(np.asarray(new.env_factors)[[0, 2]], np.asarray(st.env_factors)[[0, 2]])
     assert not np.array_equal(np.asarray(new.rng)[[0, 2]], np.asarray(st.rng)[[0, 2]])
-    for fresh, old in zip((new.actions, new.last_actions, new.torques), (st.actions, st.last_actions, st.torques),
-                          strict=True):  # carried fields cleared where masked, kept elsewhere
+    for fresh, old in zip((new.actions, new.torques), (st.actions, st.torques), strict=True):  # cleared where masked
         assert not np.asarray(fresh)[[0, 2]].any()
         np.testing.assert_array_equal(np.asarray(fresh)[[1, 3]], np.asarray(old)[[1, 3]])
     # the stateful reset with sampler="jax" (the GPU default) runs the same in-jit draws by mask
@@ -405,7 +405,7 @@ def test_bad_inputs_are_one_line_errors(backend):
     with pytest.raises(BackendError, match="non-finite"):
         backend.set_dof_state(np.full((4, 12), np.nan), np.zeros((4, 12)))
     with pytest.raises(BackendError, match="spawn_level must lie in"):
-        backend.spawn_level = np.ones(N)  # a plane has only level 0
+        backend.reset(spawn_level=np.ones(N))  # a plane has only level 0
     with pytest.raises(BackendError, match="unknown device"):
         make("mjx", make_spec(), 2, device="tpu9")
     with pytest.raises(BackendError, match="control.kp must be > 0"):

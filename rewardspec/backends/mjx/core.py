@@ -9,7 +9,8 @@ Per-env functions (``vmap`` them over envs, as the batch functions do):
 Batch functions (leading env axis on every leaf), what the stateful backend jits:
 
 * ``core.init(key, spawn_level) -> state`` — every env fresh;
-* ``core.reset(state, mask) -> state`` — fresh envs where ``mask`` (bool ``(N,)``), others untouched;
+* ``core.reset(state, mask, spawn_level) -> state`` — fresh envs where ``mask`` (bool ``(N,)``) on their rings
+  ``spawn_level`` (``(N,)``, the task layer's), others untouched;
 * ``core.step(state, actions) -> (state, exploded)`` — step every env; ``exploded`` (bool ``(N,)``) marks
   the envs whose state went non-finite or ran away (the task layer ends and resets them);
 * ``core.observe(state) -> {field: (N, ...)}``.
@@ -38,11 +39,9 @@ class MjxEnvState(NamedTuple):
     """Everything that changes during a rollout, per env (batched: a leading env axis on every leaf)."""
 
     data: Any  # mjx.Data: qpos, qvel, warm start, ...
-    actions: Any  # (12,) clipped policy actions of this step
-    last_actions: Any  # (12,) those of the previous step
+    actions: Any  # (12,) clipped policy actions of this step (the previous step's are the task layer's)
     torques: Any  # (12,) PD torques of the last physics step
     env_factors: Any  # (19,) RMA env factors, layout state.ENV_FACTOR_NAMES
-    spawn_level: Any  # () int32 curriculum ring this env (re)spawns on
     rng: Any  # (2,) uint32 PRNG key of this env
 
 
@@ -86,7 +85,7 @@ class MjxCore:
         self.pyramidal = int(mj_model.opt.cone) == 0  # mjCONE_PYRAMIDAL (the default) or elliptic
 
     # ------------------------------------------------------------------ per env
-    def fresh(self, qpos, qvel, env_factors, spawn_level, rng):
+    def fresh(self, qpos, qvel, env_factors, rng):
         """One env at rest in ``qpos``/``qvel`` (MuJoCo layout) with zero actions, torques and warm start."""
         import jax.numpy as jnp
 
@@ -95,10 +94,8 @@ class MjxCore:
         return MjxEnvState(
             data=data,
             actions=zeros,
-            last_actions=zeros,
             torques=zeros,
             env_factors=jnp.asarray(env_factors, jnp.float32),
-            spawn_level=jnp.asarray(spawn_level, jnp.int32),
             rng=rng,
         )
 
@@ -124,7 +121,7 @@ class MjxCore:
         factors = sampling.sample_env_factors(k_f, self.spec)
         pos, quat, lin, ang, dof = sampling.sample_init_state(k_s, self.spec, spawn_level)
         qpos, qvel = self.root_to_q(pos, quat, lin, ang, dof, jnp.zeros_like(dof))
-        return self.fresh(qpos, qvel, factors, spawn_level, key)
+        return self.fresh(qpos, qvel, factors, key)
 
     def step_one(self, state: MjxEnvState, actions) -> MjxEnvState:
         """One policy step of one env: PD torques recomputed every physics step, ``decimation`` MJX steps."""
@@ -145,7 +142,7 @@ class MjxCore:
             return mjx.step(m, d), tau
 
         data, taus = jax.lax.scan(physics, data, None, length=int(ctrl.decimation))
-        return state._replace(data=data, actions=a, last_actions=state.actions, torques=taus[-1])
+        return state._replace(data=data, actions=a, torques=taus[-1])
 
     def observe_one(self, state: MjxEnvState) -> dict:
         """The engine fields of one env (no env axis)."""
@@ -159,18 +156,19 @@ class MjxCore:
         keys = jax.random.split(key, spawn_level.shape[0])
         return jax.vmap(self.reset_one)(keys, spawn_level)
 
-    def reset(self, state: MjxEnvState, mask):
-        """Fresh envs where ``mask`` (bool ``(N,)``) from each env's own key; other envs unchanged."""
+    def reset(self, state: MjxEnvState, mask, spawn_level):
+        """Fresh envs where ``mask`` (bool ``(N,)``) on rings ``spawn_level`` (``(N,)``, any real dtype: the task
+        layer's float32 rings are taken as they are) from each env's own key; other envs unchanged."""
         import jax
 
-        new = jax.vmap(self.reset_one)(state.rng, state.spawn_level)
+        new = jax.vmap(self.reset_one)(state.rng, spawn_level)
         return _where(mask, new, state)
 
     def apply_reset(self, state: MjxEnvState, mask, qpos, qvel, env_factors):
         """Fresh envs where ``mask`` with the given ``(N, nq)``/``(N, nv)``/``(N, 19)`` draws (host sampler)."""
         import jax
 
-        new = jax.vmap(self.fresh)(qpos, qvel, env_factors, state.spawn_level, state.rng)
+        new = jax.vmap(self.fresh)(qpos, qvel, env_factors, state.rng)
         return _where(mask, new, state)
 
     def step(self, state: MjxEnvState, actions):
@@ -219,11 +217,11 @@ class MjxCore:
             default_dof_pos=jnp.broadcast_to(self.default_dof_pos, (n, self.default_dof_pos.shape[0])),
             torques=state.torques,
             actions=state.actions,
-            last_actions=state.last_actions,
             foot_force=mjx_model.foot_forces(state.data, lay.foot_geoms, self.pyramidal),
         )
 
     def functional(self):
-        """``(reset_fn, step_fn, observe_fn)``: the batch functions, pure, for a trainer's own jit."""
+        """``(reset_fn(state, mask, spawn_level), step_fn, observe_fn)``: the batch functions, pure, for a trainer's
+        own jit."""
         return self.reset, self.step, self.observe
 
