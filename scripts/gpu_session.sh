@@ -9,6 +9,14 @@
 #   student:<spec>:<minutes>:<num_envs>  student run in runs/<spec>-student from the teacher's latest.pt
 #   eval:<spec>:<phase>[:<cmd>=<value>]  rma eval, 1024 robots x 20 s, JSON into $OUT; the phase names the run dir
 #                                        runs/<spec>-<phase> (teacher, student, warm-teacher); a command pins it
+#   solvers:<envs>[:<train minutes>]     bench/solver_table.py, the MJX solver-setting table (issue 17 §5): raw
+#                                        mjx.step at each of <envs> (comma-separated, e.g. 4096,8192), whole
+#                                        iterations, consistency vs MuJoCo C, non-finite steps per M, for the
+#                                        settings in $SOLVERS (default 100:8,4:5,2:4,1:5); with <train minutes> also
+#                                        the flat walk's eval after one env-step budget per setting.  Limit 560 s
+#                                        (no new column after 450 s); $SOLVER_ARGS is appended (e.g. "--columns
+#                                        walk --train-steps 20000000").  solver_table.md/.json into $OUT, the rest
+#                                        (logs, eval JSONs, metrics, derived specs) as $OUT/solvers.tgz
 # Steps joined by '+' run at the same time on the one GPU (e.g. an ablation: "train:a:8:2048+train:b:8:2048");
 # their output is prefixed with the step.  $EXTRA is appended to every train/student command line.
 # Example: STEPS="bench:plain:8192 train:a1_flat_walk:5:8192 eval:a1_flat_walk:teacher" bash scripts/gpu_session.sh
@@ -50,6 +58,13 @@ run_step() {
         --max-minutes "$mins" --quiet 2>&1 | grep -v warp | tail -40
       cp "$rd/metrics.csv" "$OUT/$(basename "$rd")-metrics.csv" 2>/dev/null
       pack "$rd" "$OUT/$(basename "$rd").tgz" ;;
+    solvers)
+      # shellcheck disable=SC2086  # $SOLVER_ARGS: extra bench/solver_table.py flags
+      timeout 560 python3 bench/solver_table.py --envs "${spec:-4096,8192}" ${a:+--train-minutes "$a"} \
+        ${SOLVERS:+--settings "$SOLVERS"} --deadline-s 450 --runs-dir runs/solvers --out "$OUT/solvers" \
+        ${SOLVER_ARGS:-} 2>&1 | grep -v warp | tail -60
+      cp "$OUT"/solvers/solver_table.{md,json} "$OUT/" 2>/dev/null
+      tar czf "$OUT/solvers.tgz" -C "$OUT" solvers && rm -rf "$OUT/solvers" ;;
     eval)
       timeout 120 $RMA eval --checkpoint "runs/${spec}-${a}/checkpoints/latest.pt" --backend mjx --spec "specs/${spec}.yaml" \
         --num-envs 1024 --seconds 20 ${b:+--command "$b"} --json "$OUT/eval_${spec}_${a}${b:+_${b/=/-}}.json" 2>&1 \

@@ -1,0 +1,92 @@
+"""bench/solver_table.py (issue 17 §5): the whole table at a tiny size on the CPU, and its argument errors."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SETTINGS = ("100:8", "1:5")
+
+
+@pytest.fixture(scope="module")
+def tool():
+    spec = importlib.util.spec_from_file_location("solver_table", ROOT / "bench" / "solver_table.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def table(tool, tmp_path_factory):
+    out = tmp_path_factory.mktemp("solvers")
+    args = ["--settings", ",".join(SETTINGS), "--spec", str(ROOT / "specs" / "a1_flat_walk.yaml"), "--envs", "4",
+            "--raw-steps", "2", "--repeats", "1", "--bench-steps", "2", "--bench-iterations", "1",
+            "--rollout-s", "0.1", "--rollout-envs", "2", "--out", str(out)]
+    assert tool.main(args) == 0
+    return json.loads((out / "solver_table.json").read_text()), (out / "solver_table.md").read_text()
+
+
+def test_every_setting_has_positive_speeds_and_finite_counts(table):
+    report, _ = table
+    assert [row["setting"] for row in report["rows"]] == list(SETTINGS)
+    for row in report["rows"]:
+        assert not row.get("errors") and not row.get("skipped"), row.get("errors")
+        assert row["raw"]["4"]["steps_per_s"] > 0 and row["raw"]["4"]["num_envs"] == 4
+        it = row["iteration"]
+        assert it["solver"] == row["setting"]  # rma.bench ran at this setting
+        assert it["train_steps_per_s"] > 0 and it["iteration_over_raw"] > 0
+        assert it["recorded_steps"] > 0 and 0 <= it["nonfinite_per_M"] <= 1e6
+        assert it["exploded_steps"] <= it["nonfinite_steps"] <= it["recorded_steps"]
+
+
+def test_the_exact_setting_stays_with_mujoco_c_at_least_as_well(table):
+    report, _ = table
+    dev = {row["setting"]: row["consistency"] for row in report["rows"]}
+    exact, fast = dev["100:8"], dev["1:5"]
+    # 100:8 is MuJoCo C's own setting: every asserted field within ROLLOUT_TOL (worst err / tol <= 1)
+    assert exact["ok"] and exact["worst_err_over_tol"] <= 1.0
+    assert exact["reference"] == "torch_mujoco 100:8" and fast["reference"] == "torch_mujoco 100:8"
+    assert math.isfinite(exact["worst_err_over_tol"])
+    # 1:5 may drift further from MuJoCo C, never closer than rounding (float32 MJX vs float64 C: 1e-3 of a tol)
+    assert exact["worst_err_over_tol"] <= fast["worst_err_over_tol"] + 1e-3
+    assert set(exact["fields"]) == set(fast["fields"]) and "dof_pos" in exact["fields"]
+
+
+def test_markdown_has_one_row_per_setting_and_the_header(table):
+    report, md = table
+    rows = [line for line in md.splitlines() if line.startswith("| ") and not line.startswith("| setting")]
+    assert [r.split(" | ")[0].strip("| ") for r in rows] == list(SETTINGS)
+    assert all(r.count(" | ") == 5 for r in rows)  # setting, raw 4, iteration, ratio, consistency, non-finite
+    assert report["device"] in md and report["commit"] in md and "solver_table.py" in md
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--settings", "100:8,1"], "expected ITER:LS"),
+    (["--settings", "0:5"], "must be >= 1"),
+    (["--settings", "1:5,1:5"], "appears twice"),
+    (["--envs", "4,x"], "comma-separated env counts"),
+    (["--envs", "0"], "must be >= 1"),
+    (["--rollout-envs", "1"], "--rollout-envs 1"),
+    (["--train-minutes", "1", "--train-steps", "10"], "give one of them"),
+    (["--train-minutes", "0"], "must be > 0"),
+    (["--spec", "nope.yaml"], "no such file"),
+])
+def test_bad_arguments_give_one_line_errors(tool, capsys, tmp_path, argv, message):
+    assert tool.main([*argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("solver_table: error:") and message in err and "\n" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_derived_spec_sets_the_solver_and_keeps_the_rest(tool, tmp_path):
+    import rewardspec
+
+    path = tool.derived_spec(str(ROOT / "specs" / "a1_flat_walk.yaml"), (2, 4), tmp_path)
+    spec, base = rewardspec.load(str(path)), rewardspec.load(str(ROOT / "specs" / "a1_flat_walk.yaml"))
+    assert (spec.control.solver_iterations, spec.control.ls_iterations) == (2, 4)
+    assert spec.control.kp == base.control.kp and list(spec.rewards) == list(base.rewards)
