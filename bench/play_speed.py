@@ -1,6 +1,6 @@
 """``rma play``'s speed on the CPU: the old renderer vs the new one, same rollout, same frames, one run.
 
-One checkpoint is rolled out once (``rma.play.record``: 1 env, ``--seconds``
+One checkpoint is rolled out once (``rma.inspect.play.record``: 1 env, ``--seconds``
 of simulated time on ``--backend``); then, alternating over ``--rounds``
 rounds so that load on a shared machine hits both alike, the same poses are
 rendered and written as a GIF:
@@ -8,10 +8,10 @@ rendered and written as a GIF:
 * **old**: the loop ``rma play`` ran before issue 19 (copied below): MuJoCo's
   default look (4x MSAA, the shadow pass, the floor's reflection) and Pillow's
   font loaded for every frame's overlay;
-* **new**: :func:`rma.play.render` with its default :data:`rma.play.FAST` look.
+* **new**: :func:`rma.inspect.play.render` with its default :data:`rma.inspect.play.FAST` look.
 
 Each side writes its GIF as it did: old with Pillow's own palette step
-(median cut), new with :func:`rma.play.write_video` (the fast octree).
+(median cut), new with :func:`rma.inspect.play.write_video` (the fast octree).
 
 Times are this process's CPU time (``time.process_time``: the software GL
 rasteriser's threads included, other programs not) and wall time; the ratio
@@ -43,7 +43,7 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from rma import gl, play  # noqa: E402
+from rma.inspect import gl, play  # noqa: E402
 
 
 def old_overlay(frame: np.ndarray, lines: list[str]) -> np.ndarray:
@@ -66,7 +66,7 @@ def old_overlay(frame: np.ndarray, lines: list[str]) -> np.ndarray:
 
 
 def old_render(spec, run, width: int, height: int, every: int = 1) -> list[np.ndarray]:
-    """``rma.play.render`` before issue 19: MuJoCo's default look, tiles copied into the frame afterwards."""
+    """``rma.inspect.play.render`` before issue 19: MuJoCo's default look, tiles copied into the frame afterwards."""
     gl.choose()
     import mujoco
 

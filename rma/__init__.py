@@ -5,10 +5,11 @@ encoder of the privileged environment factors.  Phase 2 (student): the
 adaptation module ``phi`` learns ``z_hat`` from the last 50 observations and
 replaces ``mu``, so the student needs no privileged information.
 
-Pieces: :mod:`rma.env` (backend + compiled spec -> observations, rewards,
-terminations, curriculum), :mod:`rma.collect` (PPO rollouts over either driver), :mod:`rma.ppo`,
-:mod:`rma.models`, :mod:`rma.runner` (teacher loop), :mod:`rma.student`, :mod:`rma.evaluate`,
-:mod:`rma.play`, :mod:`rma.cli` (``rma train | eval | play``).
+Layout, by role: :mod:`rma.collect` (spec + backend -> env -> rollouts), :mod:`rma.learn`
+(networks, PPO teacher, student, the training loop, checkpoints), :mod:`rma.inspect` (eval, play,
+curve, report, bench) and :mod:`rma.export` (deployable policy files); at the top
+:mod:`rma.cli` (``rma train | eval | play | curve | report | export``), :mod:`rma.config`,
+:mod:`rma.errors` and :mod:`rma.rundir` (run-directory safety), which every role shares.
 """
 
 from rma.errors import RMAError

@@ -177,7 +177,7 @@ def _run(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     check_flags(args)
     if args.cmd == "train":
-        from rma.train import train
+        from rma.learn.train import train
 
         flags = {k: getattr(args, k) for k in ("backend", "spec", "phase", "teacher", "init_from", "num_envs",
                                               "iterations", "seed", "device", "run_dir", "max_minutes",
@@ -185,7 +185,7 @@ def _run(argv: list[str] | None) -> int:
         train(flags, args.set, resume=args.resume or "", quiet=args.quiet)
         return 0
     if args.cmd == "curve":
-        from rma.curve import plot_curves
+        from rma.inspect.curve import plot_curves
 
         if args.label and len(args.label) != len(args.run_dir):
             raise RMAError(f"--label: {len(args.label)} labels for {len(args.run_dir)} run directories")
@@ -193,7 +193,7 @@ def _run(argv: list[str] | None) -> int:
         print(f"rma: wrote {args.out}")
         return 0
     if args.cmd == "report":
-        from rma.report import write_report
+        from rma.inspect.report import write_report
 
         write_report(args.run_dir, args.out, checkpoint=args.checkpoint, backend=args.backend, spec=args.spec,
                      eval_envs=args.eval_envs, eval_seconds=args.eval_seconds, play_seconds=args.play_seconds,
@@ -212,7 +212,7 @@ def _run(argv: list[str] | None) -> int:
     device = args.device or default_device(args.backend)
     commands = _key_values(args.command, "--command")
     if args.cmd == "eval":
-        from rma.evaluate import evaluate, format_table
+        from rma.inspect.evaluate import evaluate, format_table
         from rma.rundir import atomic_write, strict_json
 
         if args.json and os.path.isdir(args.json):  # before the eval, not after it
@@ -226,7 +226,7 @@ def _run(argv: list[str] | None) -> int:
             note = f" (null for the non-finite {', '.join(replaced[:4])}{' ...' if len(replaced) > 4 else ''})"
             print(f"rma: wrote {args.json}" + (note if replaced else ""))
         return 0
-    from rma.play import play
+    from rma.inspect.play import play
 
     play(args.checkpoint, args.backend, args.spec, args.out, plot=args.plot, seconds=args.seconds,
          num_envs=args.num_envs, device=device, seed=args.seed, commands=commands,

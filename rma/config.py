@@ -90,7 +90,7 @@ class TrainConfig:
     keep_checkpoints: bool = True  # also keep model_<iteration>.pt every save_interval (else latest.pt only)
     max_minutes: float = 0.0  # stop cleanly (and checkpoint) after this much wall time; 0 = no time limit
     torch_threads: int = 0  # torch intra-op threads; 0 = 1 on a CPU device (the simulator owns the cores)
-    spec_sha256: str = ""  # rma.checkpoint.spec_hash of the spec (set by the trainer, checked on resume and eval)
+    spec_sha256: str = ""  # rma.learn.checkpoint.spec_hash of the spec (set by the trainer, checked on resume and eval)
     spec_changes: str = ""  # "<old>-><new> at iteration N; ..." of every --allow-spec-change (set by the trainer)
     env: EnvConfig = field(default_factory=EnvConfig)
     model: ModelConfig = field(default_factory=ModelConfig)

@@ -32,7 +32,7 @@ MUJOCO_GL="${MUJOCO_GL:-osmesa}" rma report "$RUN" --backend torch_mujoco --eval
 
 python - "$RUN" "$SPEC" <<'EOF'
 import json, os, sys
-from rma.curve import load_curve
+from rma.inspect.curve import load_curve
 run, spec = sys.argv[1:]
 c = load_curve(run)  # wall time summed over resumed segments
 print(f"\n== summary ==\ntrained: teacher, {spec} on mjx: {len(c['steps'])} iterations, "

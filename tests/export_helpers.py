@@ -64,7 +64,7 @@ def flip_bit(src: str, dst: str) -> None:
 
 def record_histories(ckpt_path: str, spec_path: str, num_envs: int, steps: int):
     """Observation histories (num_envs * steps, T, D) that ``rma eval`` feeds the student on torch_mujoco."""
-    from rma.evaluate import prepare
+    from rma.inspect.evaluate import prepare
 
     env, policy, _ = prepare(ckpt_path, "torch_mujoco", spec_path, num_envs, "cpu", seed=3)
     env.reset()

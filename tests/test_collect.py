@@ -1,4 +1,4 @@
-"""One packed layout for both collection paths (rma.columns), and play's per-term rewards on the fused MJX driver."""
+"""One packed layout for both collection paths (rma.collect.columns), and play's per-term rewards on fused MJX."""
 
 import os
 from types import SimpleNamespace
@@ -7,7 +7,7 @@ import numpy as np
 import torch
 
 from rewardspec.task import StepOut
-from rma.columns import Columns, TaskView
+from rma.collect.columns import Columns, TaskView
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 N = 3
@@ -61,8 +61,8 @@ def test_play_on_mjx_with_the_fused_driver_writes_a_gif_and_a_terms_plot(tmp_pat
     from PIL import Image
 
     from rewardspec.backends import is_functional
-    from rma import play as play_mod
-    from rma.fused import FusedDriver
+    from rma.collect.fused import FusedDriver
+    from rma.inspect import play as play_mod
 
     monkeypatch.setattr(FusedDriver, "supported", staticmethod(lambda backend, device: is_functional(backend)))
     runs = []

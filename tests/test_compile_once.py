@@ -37,7 +37,7 @@ def _expressions(spec) -> int:
 
 @pytest.mark.parametrize("name", ["a1_flat_walk.yaml", "a1_footstand.yaml"])  # the second one extends a parent
 def test_the_ir_is_built_once_per_load(parses, name):
-    from rma.checkpoint import spec_hash
+    from rma.learn.checkpoint import spec_hash
 
     spec = rewardspec.load(ROOT / "specs" / name)
     assert len(parses) == _expressions(spec)  # each expression once, defaults included
@@ -79,7 +79,7 @@ def test_the_fused_mjx_env_holds_one_task_over_one_jax_target(tmp_path, monkeypa
     import yaml
 
     from rewardspec.dsl.compiler import Compiled
-    from rma.build import load_spec, make_env
+    from rma.collect.build import load_spec, make_env
     from rma.config import EnvConfig
     from tests.test_rma_env import STAND
 

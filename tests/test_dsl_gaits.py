@@ -152,7 +152,7 @@ def test_tripod_steps_on_fl_rr_rl_and_holds_fr_up():
 def test_trot_clock_observation_follows_episode_time_on_torch_mujoco():
     """The observation's clock is sin/cos(2 pi 2 Hz episode_time); episode_time (the task layer's gait memory)
     advances by dt per step and restarts at a reset."""
-    from rma.build import make_env
+    from rma.collect.build import make_env
     from rma.config import EnvConfig
 
     spec = _load("trot.yaml")

@@ -245,7 +245,7 @@ def test_default_observation_is_legged_gyms():
     np.testing.assert_allclose(ct.observe(stt, kt).numpy(), ref, rtol=1e-6)
     np.testing.assert_allclose(np.asarray(cj.observe(sj, kj)), ref, rtol=1e-6)
     plain = rewardspec.compile(rewardspec.load(ROOT / "specs" / "plain.yaml"), "torch")
-    assert plain.observation_size == 43  # what rma/env.py builds by hand for one command
+    assert plain.observation_size == 43  # what rma/collect/env.py builds by hand for one command
 
 
 @pytest.mark.parametrize("section, message", [

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from rma.build import load_spec, make_env
+from rma.collect.build import load_spec, make_env
 from rma.config import EnvConfig
 from tests.test_rma_env import write_spec
 

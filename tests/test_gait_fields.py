@@ -25,7 +25,7 @@ from rewardspec.dsl import load_text
 from rewardspec.robot import a1, kinematics
 from rewardspec.spec import Control, Terrain
 from rewardspec.task import gait as G
-from rma.build import make_env
+from rma.collect.build import make_env
 from rma.config import EnvConfig
 
 STAND = {"FL_hip": 0.1, "RL_hip": 0.1, "FR_hip": -0.1, "RR_hip": -0.1, "FL_thigh": 0.8, "RL_thigh": 1.0,

@@ -107,3 +107,13 @@ def test_the_cycle_finder_sees_function_level_and_package_imports():
     assert "rewardspec.robot" in graph["rewardspec.limits"]  # the package __init__ runs first
     assert "rewardspec.robot" not in graph["rewardspec.robot.a1"]  # its own package is loading already
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_the_trainer_roles_import_one_way():
+    """``rma.collect`` never imports ``rma.learn`` or ``rma.inspect``; ``rma.learn`` never imports ``rma.inspect``."""
+    below = {"rma.collect": ("rma.learn", "rma.inspect", "rma.export", "rma.cli"),
+             "rma.learn": ("rma.inspect", "rma.export", "rma.cli"), "rma.inspect": ("rma.export", "rma.cli")}
+    wrong = sorted(f"{name} -> {target}" for name, targets in _graph().items() for role, banned in below.items()
+                   if name == role or name.startswith(role + ".") for target in targets
+                   if any(target == b or target.startswith(b + ".") for b in banned))
+    assert wrong == []

@@ -9,7 +9,7 @@ from rewardspec.dsl import SpecError, load_text
 from rewardspec.limits import BOUNDS
 from rma.cli import main
 from rma.errors import RMAError
-from rma.train import resolve_config
+from rma.learn.train import resolve_config
 
 JOINTS = "{" + ", ".join(f"{leg}_{k}: 0.1" for leg in ("FR", "FL", "RR", "RL") for k in ("hip", "thigh", "calf")) + "}"
 BODY = f"init:\n  joints: {JOINTS}\nrewards:\n  t: base_height\n"

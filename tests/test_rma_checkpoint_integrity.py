@@ -1,6 +1,6 @@
 """Checkpoints carry a SHA-256 of their tensors and the hash of their spec; both are checked on load / use.
 
-Fast: hand-made payloads (the layout of rma.runner's), no training run.
+Fast: hand-made payloads (the layout of rma.learn.runner's), no training run.
 """
 
 import os
@@ -10,11 +10,11 @@ import torch
 import yaml
 
 import rewardspec
-from rma import checkpoint
 from rma.config import TrainConfig, to_dict
 from rma.errors import RMAError
-from rma.evaluate import prepare
-from rma.train import _check_spec_hash
+from rma.inspect.evaluate import prepare
+from rma.learn import checkpoint
+from rma.learn.train import _check_spec_hash
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PLAIN = os.path.join(ROOT, "specs", "plain.yaml")

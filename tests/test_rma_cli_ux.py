@@ -15,10 +15,10 @@ import yaml
 from test_rma_train import STAND
 
 from rma.cli import build_parser
+from rma.collect.metrics import EpisodeStats
 from rma.config import DEFAULT_ITERATIONS, TrainConfig, to_dict
-from rma.logger import RunLogger
-from rma.metrics import EpisodeStats
-from rma.train import resolve_config, train
+from rma.learn.logger import RunLogger
+from rma.learn.train import resolve_config, train
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CKPT = os.path.join(ROOT, "policies", "plain_teacher_gpu5min.pt")  # shipped, trained on specs/plain.yaml
@@ -69,8 +69,8 @@ def timed_run(spec_path, tmp_path_factory):
     run = tmp_path_factory.mktemp("timed") / "run"
     clock = _Clock(0.005)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr("rma.train.time", clock)
-        mp.setattr("rma.runner.time", clock)
+        mp.setattr("rma.learn.train.time", clock)
+        mp.setattr("rma.learn.runner.time", clock)
         metrics = train({"backend": "torch_mujoco", "spec": spec_path, "num_envs": 2, "seed": 1,
                          "run_dir": str(run), "max_minutes": MAX_MINUTES}, TINY, quiet=True)
     return str(run), metrics
@@ -139,7 +139,7 @@ def test_training_fall_rate_counts_the_episodes_still_running(timed_run):
 
 
 def test_eval_gives_per_term_means_when_no_episode_ended():
-    from rma.evaluate import evaluate, format_table, prepare
+    from rma.inspect.evaluate import evaluate, format_table, prepare
 
     result = evaluate(CKPT, "torch_mujoco", PLAIN, num_envs=2, seconds=0.1)
     assert result["episodes"] == 0 and result["running"] == 2 and result["reward_terms_over"] == "running"
@@ -161,7 +161,7 @@ def test_eval_gives_per_term_means_when_no_episode_ended():
 
 def test_gl_backend_chosen_without_mujoco_gl_even_after_mujoco_was_imported():
     code = ("import mujoco\n"  # the eval's backend imports mujoco before anything renders (rma report)
-            "from rma import gl\n"
+            "from rma.inspect import gl\n"
             "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/></worldbody></mujoco>')\n"
             "r = gl.open_renderer(m, 8, 8)\n"
             "r.update_scene(mujoco.MjData(m))\n"
@@ -210,7 +210,7 @@ def test_no_working_gl_is_one_line_naming_both_backends_and_what_to_install(tmp_
 
 
 def test_reasons_are_cut_at_a_sentence_or_word_not_mid_word():
-    from rma.gl import reason
+    from rma.inspect.gl import reason
 
     stderr = "Traceback ...\n  File x\nImportError: first sentence here. Second one; " + "word " * 80
     assert reason(stderr) == "ImportError: first sentence here"
@@ -244,9 +244,9 @@ def _distinct(colors) -> float:
 
 
 def test_plot_colours_stay_distinct_for_24_terms(tmp_path, monkeypatch):
-    from rma.curve import plot_curves
-    from rma.play import Recording, plot_terms
-    from rma.report import plot_breakdown
+    from rma.inspect.curve import plot_curves
+    from rma.inspect.play import Recording, plot_terms
+    from rma.inspect.report import plot_breakdown
 
     names = [f"term_{i:02d}" for i in range(24)]
     steps = 20

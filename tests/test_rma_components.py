@@ -5,12 +5,12 @@ import math
 import pytest
 import torch
 
-from rma import checkpoint
 from rma.config import TrainConfig, apply_overrides, from_dict, to_dict
 from rma.errors import RMAError
-from rma.models import ActorCritic, AdaptationModule, StudentPolicy
-from rma.normalizer import RunningNormalizer
-from rma.ppo import PPO, gae
+from rma.learn import checkpoint
+from rma.learn.models import ActorCritic, AdaptationModule, StudentPolicy
+from rma.learn.normalizer import RunningNormalizer
+from rma.learn.ppo import PPO, gae
 
 
 def test_gae_matches_hand_computation():
@@ -141,7 +141,7 @@ def test_bad_checkpoints_are_one_line_errors(tmp_path):
 
 
 def test_learning_curve_sums_wall_time_over_resumed_segments(tmp_path):
-    from rma.curve import load_curve, plot_curves
+    from rma.inspect.curve import load_curve, plot_curves
 
     rows = ["iteration,steps,wall_s,fall_rate,forward_speed,mean_reward",
             "0,10,1.0,1.0,0.1,0.0", "1,20,2.0,0.5,0.2,0.1", "2,30,0.5,0.25,0.3,", "3,40,1.5,0.0,0.4,0.3"]

@@ -4,10 +4,10 @@ import pytest
 import torch
 import yaml
 
-from rma.build import load_spec, make_env
+from rma.collect.build import load_spec, make_env
+from rma.collect.env import make_task
+from rma.collect.metrics import EpisodeStats
 from rma.config import EnvConfig
-from rma.env import make_task
-from rma.metrics import EpisodeStats
 from tests.a1_spec_blocks import CONTROL, quadruped_init
 
 STAND = {

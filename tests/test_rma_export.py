@@ -12,12 +12,12 @@ import torch
 import yaml
 from export_helpers import DEPLOY_LOOP, SMALL, WALK, flip_bit, record_histories, run_isolated
 
-from rma import checkpoint
 from rma.cli import main
-from rma.evaluate import prepare
 from rma.export import export
-from rma.models import StudentPolicy
-from rma.train import train
+from rma.inspect.evaluate import prepare
+from rma.learn import checkpoint
+from rma.learn.models import StudentPolicy
+from rma.learn.train import train
 
 HOLD = {"vel_x": 0.5, "vel_y": 0.0, "yaw_rate": 0.0}
 pytestmark = pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated:DeprecationWarning")

@@ -6,9 +6,9 @@ import math
 import pytest
 import torch
 
-from rma.curve import load_curve, plot_curves
-from rma.logger import RunLogger
-from rma.metrics import EpisodeStats
+from rma.collect.metrics import EpisodeStats
+from rma.inspect.curve import load_curve, plot_curves
+from rma.learn.logger import RunLogger
 
 TERMS = ["alive", "effort"]
 

@@ -12,13 +12,13 @@ import torch
 import yaml
 from test_rma_train import SMALL, STAND
 
-from rma import checkpoint
 from rma.config import TrainConfig
 from rma.errors import RMAError
-from rma.models import ActorCritic
-from rma.normalizer import RunningNormalizer
-from rma.ppo import PPO
-from rma.train import train
+from rma.learn import checkpoint
+from rma.learn.models import ActorCritic
+from rma.learn.normalizer import RunningNormalizer
+from rma.learn.ppo import PPO
+from rma.learn.train import train
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NAN, INF = float("nan"), float("inf")
@@ -38,9 +38,9 @@ def rows(run_dir):
 
 
 def test_env_step_masks_resets_and_names_a_nonfinite_term(tmp_path):
-    """rma.env over the task layer: a NaN term makes the step invalid, its reward 0, counted by name."""
+    """rma.collect.env over the task layer: a NaN term makes the step invalid, its reward 0, counted by name."""
     import rewardspec
-    from rma.build import make_env
+    from rma.collect.build import make_env
     from rma.config import EnvConfig
 
     spec = rewardspec.load(spec_with(tmp_path, "sqrt", "sqrt(base_lin_vel.x)"))
@@ -152,7 +152,7 @@ def test_training_on_a_sometimes_nan_reward_keeps_nan_out_of_ppo(tmp_path, monke
 
 def test_nan_from_iteration_2_stops_with_the_weights_from_before(tmp_path, monkeypatch):
     """A reward that turns NaN in every env after 2 good iterations: stop, latest.pt = iteration 2's weights."""
-    import rma.train as train_module
+    import rma.learn.train as train_module
 
     make_env = train_module.make_env
 

@@ -6,11 +6,12 @@ import math
 
 import pytest
 
-from rma import curve, rundir
+from rma import rundir
 from rma.cli import main
 from rma.errors import RMAError
-from rma.logger import RunLogger
-from rma.report import _esc, _num, bar_rows, check_eval_result
+from rma.inspect import curve
+from rma.inspect.report import _esc, _num, bar_rows, check_eval_result
+from rma.learn.logger import RunLogger
 
 GOOD = {"kind": "teacher", "iteration": 3, "num_envs": 4, "seconds": 1.0, "backend": "torch_mujoco", "spec": "s.yaml",
         "fall_rate": 0.5, "tracking_error": None, "reward_terms": {"a": 1.0, "b": None}, "falls_by_axis": {"x": 1},
@@ -115,7 +116,7 @@ def test_play_outputs_are_checked_before_the_rollout(tmp_path, capsys, monkeypat
 
 def test_play_refuses_one_file_for_video_and_plot(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    from rma.play import play
+    from rma.inspect.play import play
 
     (tmp_path / "p.gif").write_bytes(b"GIF89a")
     (tmp_path / "q.png").symlink_to(tmp_path / "p.gif")  # two names, one file
@@ -140,8 +141,8 @@ def test_error_lines_show_control_and_bidi_characters_escaped(tmp_path, capsys):
 def test_io_failures_while_logging_and_saving_are_one_line(tmp_path, monkeypatch, capsys):
     import torch
 
-    from rma import checkpoint
     from rma.config import TrainConfig, validate
+    from rma.learn import checkpoint
 
     log = RunLogger(str(tmp_path / "run"), quiet=True)
     log.log(0, {"reward": 1.0})
@@ -173,8 +174,8 @@ def test_io_failures_while_logging_and_saving_are_one_line(tmp_path, monkeypatch
 def test_play_sizes_above_the_models_offscreen_buffer_render(capsys):
     import mujoco
 
-    from rma import gl
-    from rma.play import play
+    from rma.inspect import gl
+    from rma.inspect.play import play
 
     model = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size="1" type="sphere"/></worldbody></mujoco>')
     assert model.vis.global_.offwidth < 1280  # MuJoCo's default buffer: 640 x 480

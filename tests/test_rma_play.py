@@ -18,7 +18,7 @@ SPEC = os.path.join(ROOT, "specs", "plain.yaml")
 @pytest.fixture(scope="module")
 def pose():
     """A 1-step rollout of the shipped policy on MuJoCo CPU: (env, Recording)."""
-    from rma.play import record
+    from rma.inspect.play import record
 
     return record(CKPT, "torch_mujoco", SPEC, seconds=0.02)
 
@@ -33,7 +33,7 @@ def _two_poses(run, dx):
 
 
 def test_the_camera_tracks_the_robot_over_a_checker_floor(pose):
-    from rma.play import render
+    from rma.inspect.play import render
 
     env, run = pose
     outside_overlay = np.ones((120, 160), bool)
@@ -48,7 +48,7 @@ def test_the_camera_tracks_the_robot_over_a_checker_floor(pose):
 
 
 def test_overlay_says_time_speed_command_and_reward(pose):
-    from rma.play import _overlay_lines, render
+    from rma.inspect.play import _overlay_lines, render
 
     env, run = pose
     lines = _overlay_lines(run, 1, 0, 1)

@@ -11,8 +11,8 @@ from html.parser import HTMLParser
 import pytest
 
 from rma.cli import main
-from rma.report import bar_rows, term_shares, write_report
-from rma.train import train
+from rma.inspect.report import bar_rows, term_shares, write_report
+from rma.learn.train import train
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 INJECTED = '# <script>alert("spec text is data")</script> </pre> & <img src=http://example.invalid/x.png>\n'

@@ -12,10 +12,11 @@ import torch
 import yaml
 from test_rma_train import SMALL, STAND
 
-from rma import checkpoint, rundir
+from rma import rundir
 from rma.errors import RMAError
-from rma.logger import RunLogger
-from rma.train import train
+from rma.learn import checkpoint
+from rma.learn.logger import RunLogger
+from rma.learn.train import train
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SETS = sum((["--set", s] for s in SMALL), [])

@@ -12,8 +12,8 @@ import pytest
 from rma import rundir
 from rma.config import TrainConfig, apply_overrides
 from rma.errors import RMAError
-from rma.logger import RunLogger
-from rma.train import claim_run_dir, resolve_config
+from rma.learn.logger import RunLogger
+from rma.learn.train import claim_run_dir, resolve_config
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -12,11 +12,11 @@ import pytest
 import torch
 import yaml
 
-from rma import checkpoint
 from rma.cli import main
-from rma.evaluate import evaluate
-from rma.models import StudentPolicy
-from rma.train import train
+from rma.inspect.evaluate import evaluate
+from rma.learn import checkpoint
+from rma.learn.models import StudentPolicy
+from rma.learn.train import train
 from tests.a1_spec_blocks import CONTROL, quadruped_init
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

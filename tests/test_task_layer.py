@@ -9,13 +9,13 @@ import torch
 import yaml
 
 from rewardspec.state import GAIT_FIELDS
-from rma.build import load_spec, make_env
-from rma.collect import FusedCollector, StepwiseCollector, make_collector
+from rma.collect.build import load_spec, make_env
+from rma.collect.collector import FusedCollector, StepwiseCollector, make_collector
+from rma.collect.env import RMAEnv, make_task
+from rma.collect.fused import jax_policy_params, policy_forward
 from rma.config import EnvConfig, ModelConfig
-from rma.env import RMAEnv, make_task
-from rma.fused import jax_policy_params, policy_forward
-from rma.models import ActorCritic
-from rma.normalizer import RunningNormalizer
+from rma.learn.models import ActorCritic
+from rma.learn.normalizer import RunningNormalizer
 from tests.test_rma_env import STAND
 
 N = 8
@@ -221,7 +221,7 @@ def test_metrics_come_from_the_spec_and_retired_settings_are_refused(tmp_path):
 
 def test_eval_refuses_a_checkpoint_trained_on_another_observation_layout(tmp_path):
     from rma.errors import RMAError
-    from rma.evaluate import check_compatible
+    from rma.learn.checkpoint import check_compatible
 
     spec, compiled = _spec(tmp_path)
     env = make_env("torch_mujoco", spec, compiled, 2, 0, "cpu", EnvConfig())

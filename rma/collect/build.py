@@ -1,4 +1,4 @@
-"""Load a spec, compile it for torch, and build a backend + :class:`rma.env.RMAEnv`, with one-line errors."""
+"""Load a spec, compile it for torch, and build a backend + :class:`rma.collect.env.RMAEnv`, with one-line errors."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ def make_env(backend_name: str, spec, compiled, num_envs: int, seed: int, device
     ``history_len`` > 0 keeps the student's observation history; ``fused`` forces the driver
     (default: fused for MJX on an accelerator)."""
     from rewardspec.backends import BackendError, make
-    from rma.env import RMAEnv
+    from rma.collect.env import RMAEnv
 
     if backend_name not in BACKENDS:
         raise RMAError(f"--backend {backend_name!r}: choose one of {', '.join(BACKENDS)}")

@@ -1,4 +1,4 @@
-"""PPO rollouts from an :class:`~rma.env.RMAEnv` over either driver: ``Collector.collect() -> Rollout``.
+"""PPO rollouts from an :class:`~rma.collect.env.RMAEnv` over either driver: ``Collector.collect() -> Rollout``.
 
 :func:`make_collector` picks the implementation for the env; the trainer only calls ``collect()``:
 
@@ -8,7 +8,7 @@
   teacher inside (:meth:`RMAEnv.rollout`), acting with the normalisers frozen at the start of the
   rollout; they are then updated with the rollout's observations (the same merged moments).
 
-Both pack each step into the same :class:`rma.columns.Columns` rows and unpack them alike, so a
+Both pack each step into the same :class:`rma.collect.columns.Columns` rows and unpack them alike, so a
 :class:`Rollout` holds the same fields, the per-term rewards included, whichever path made it.
 """
 
@@ -20,8 +20,8 @@ from typing import Protocol
 import torch
 
 from rewardspec.task import StepOut
-from rma.columns import Columns
-from rma.fused import jax_policy_params
+from rma.collect.columns import Columns
+from rma.collect.fused import jax_policy_params
 
 
 @dataclass
@@ -51,7 +51,7 @@ class Collector(Protocol):
 
 
 def make_collector(env, model, obs_norm, factor_norm, num_steps: int, activation: str = "elu") -> Collector:
-    """The collector for ``env``'s driver, acting with the teacher ``model`` (an :class:`rma.models.ActorCritic`)
+    """The collector for ``env``'s driver, acting with the teacher ``model`` (an :class:`rma.learn.models.ActorCritic`)
     through the running normalisers ``obs_norm`` / ``factor_norm``, which it keeps updated."""
     cls = FusedCollector if env.fused else StepwiseCollector
     return cls(env, model, obs_norm, factor_norm, num_steps, activation)

@@ -5,7 +5,7 @@ episode lengths and commands, and, while a policy acts inside the collection, wh
 its action.  :class:`Columns` names each of these blocks and its width once; :meth:`Columns.pack`
 writes them as one row per env (inside a jitted JAX program, or step by step in torch) and
 :meth:`Columns.unpack` reads a buffer of any leading shape back as views.  Both collection paths
-(:mod:`rma.collect`) go through the same layout, so what one path records, the other does too,
+(:mod:`rma.collect.collector`) go through the same layout, so what one path records, the other does too,
 the per-term rewards included.
 """
 

@@ -5,11 +5,11 @@ curriculum, env factors) is :mod:`rewardspec.task`; this module only drives it:
 
 * **step by step** (:class:`StepwiseDriver`): the task over torch, a backend call per operation —
   every backend, and MJX on the CPU;
-* **fused** (:class:`rma.fused.FusedDriver`): MJX on an accelerator, the whole policy step in one
+* **fused** (:class:`rma.collect.fused.FusedDriver`): MJX on an accelerator, the whole policy step in one
   jitted JAX call whose outputs reach torch by DLPack (and, for PPO, whole rollouts: :meth:`RMAEnv.rollout`).
 
 Both yield the same :class:`~rewardspec.task.StepOut` fields, the per-term rewards included (tested
-equal on MJX-on-CPU); :mod:`rma.collect` collects PPO rollouts over either without asking which.  The
+equal on MJX-on-CPU); :mod:`rma.collect.collector` collects PPO rollouts over either without asking which.  The
 env keeps the last ``history_len`` observations for the RMA student in a ring buffer that is
 filled only when ``history_len > 0`` (the teacher never reads it).
 """
@@ -23,10 +23,10 @@ import torch
 import rewardspec
 from rewardspec.task import StepOut, Task, episode_reset, episode_step
 from rewardspec.task.engines import BackendEngine
+from rma.collect.fused import FusedDriver
+from rma.collect.metrics import EpisodeStats
 from rma.config import EnvConfig
 from rma.errors import RMAError
-from rma.fused import FusedDriver
-from rma.metrics import EpisodeStats
 
 
 @dataclass
@@ -188,8 +188,8 @@ class RMAEnv:
     def rollout(self, params, num_steps: int, activation: str, clip: float) -> tuple[StepOut, dict]:
         """``num_steps`` policy steps with the teacher inside one program (the fused driver only), recorded.
 
-        ``params`` from :func:`rma.fused.jax_policy_params`.  Returns ``(out, acted)`` of
-        :meth:`rma.fused.FusedDriver.rollout`; :attr:`obs` and :meth:`factors` are then the last step's.
+        ``params`` from :func:`rma.collect.fused.jax_policy_params`.  Returns ``(out, acted)`` of
+        :meth:`rma.collect.fused.FusedDriver.rollout`; :attr:`obs` and :meth:`factors` are then the last step's.
         (The observation history is not kept: the teacher, the one user, never reads it.)
         """
         if not self.fused:

@@ -3,7 +3,7 @@
 :class:`FusedDriver` runs :func:`rewardspec.task.episode_step` over ``jax.numpy`` and the pure MJX
 core (:class:`rewardspec.task.engines.MjxEngine`): physics, the compiled JAX reward and
 terminations, auto-reset, commands, curriculum and observation are one XLA program that takes
-the actions and returns one packed ``(N, K)`` buffer (the :class:`rma.columns.Columns` layout, per-term
+the actions and returns one packed ``(N, K)`` buffer (the :class:`rma.collect.columns.Columns` layout, per-term
 rewards included), handed to torch by DLPack (zero copy, no
 host synchronisation).  The env-state carry is donated to the next call on accelerators.
 
@@ -20,7 +20,7 @@ import torch
 
 from rewardspec.task import StepOut, episode_reset, episode_step
 from rewardspec.task.engines import MjxEngine
-from rma.columns import Columns, TaskView
+from rma.collect.columns import Columns, TaskView
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 

@@ -96,7 +96,7 @@ class EpisodeStats:
         """All metrics as Python numbers (one device-to-host transfer).
 
         ``running``: episodes still going when the window closes (an int or a device scalar, e.g.
-        :meth:`rma.env.RMAEnv.running_episodes`).  ``running_sums``: optional ``(reward, terms)`` device sums
+        :meth:`rma.collect.env.RMAEnv.running_episodes`).  ``running_sums``: optional ``(reward, terms)`` device sums
         (a scalar and ``(T,)``) of those episodes so far; when no episode ended, ``reward_terms`` and
         ``episode_reward`` are their means over the running episodes (``reward_terms_over`` says which).
         """

@@ -28,9 +28,9 @@ def export(ckpt_path: str, fmt: str, out_dir: str, *, spec_path: str = "", teach
 
     Every bad input is a one-line :class:`RMAError`, raised before anything is written.
     """
-    from rma import checkpoint
-    from rma.build import load_spec
+    from rma.collect.build import load_spec
     from rma.export import graph, manifest
+    from rma.learn import checkpoint
     from rma.rundir import atomic_write
 
     if fmt not in FORMATS:

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from rma.errors import RMAError
-from rma.models import StudentPolicy
+from rma.learn.models import StudentPolicy
 
 OPSET = 17
 CHECK_TOL = 1e-5  # max |exported - torch| on the self-check inputs
@@ -42,7 +42,7 @@ class NominalTeacher(nn.Module):
 def deployable(ckpt: dict, nominal_factors: list[float] | None, path: str) -> nn.Module:
     """The module to export, in eval mode on the CPU: the student, or with ``nominal_factors`` (19 raw
     env factors) the teacher at those factors."""
-    from rma.checkpoint import build_policy
+    from rma.learn.checkpoint import build_policy
 
     model, obs_norm, factor_norm, adaptation = build_policy(ckpt, "cpu", path)
     if nominal_factors is not None:

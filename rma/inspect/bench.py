@@ -1,12 +1,12 @@
 """Trainer throughput, side by side in one process: raw backend loop, env steps, collection, whole iterations.
 
-    python -m rma.bench --backend mjx --spec specs/plain.yaml --num-envs 4096 --steps 200 --iterations 5
+    python -m rma.inspect.bench --backend mjx --spec specs/plain.yaml --num-envs 4096 --steps 200 --iterations 5
 
 Prints (and with ``--json`` writes) env steps/s of
 
 * ``backend``: ``backend.step(a)`` + ``backend.state()`` with fixed actions (the engine plus the schema;
   on MJX the jitted step and observe, the raw ceiling of this model and batch);
-* ``env``: :meth:`rma.env.RMAEnv.step` (adds the task layer: reward, terminations, resets, observations;
+* ``env``: :meth:`rma.collect.env.RMAEnv.step` (adds the task layer: reward, terminations, resets, observations;
   on MJX on an accelerator one fused JAX call per step);
 * ``collect``: the teacher's PPO rollouts without the update (on MJX on an accelerator, one JAX
   program per rollout with the policy inside);
@@ -26,11 +26,12 @@ import time
 import torch
 
 from rewardspec.backends import BACKENDS
-from rma.build import load_spec, make_env
+from rewardspec.state import NUM_JOINTS
+from rma.collect.build import load_spec, make_env
 from rma.config import TrainConfig, apply_overrides, default_device, set_torch_threads
-from rma.distributed import Dist
 from rma.errors import RMAError
-from rma.logger import RunLogger
+from rma.learn.distributed import Dist
+from rma.learn.logger import RunLogger
 
 
 def _sync(env) -> None:
@@ -49,7 +50,7 @@ def bench(backend: str, spec_path: str, num_envs: int, steps: int, iterations: i
     import dataclasses
 
     import rewardspec
-    from rma.runner import TeacherRunner
+    from rma.learn.runner import TeacherRunner
 
     cfg = apply_overrides(TrainConfig(backend=backend, spec=spec_path, num_envs=num_envs, device=device), overrides)
     set_torch_threads(cfg.torch_threads, device)
@@ -63,7 +64,7 @@ def bench(backend: str, spec_path: str, num_envs: int, steps: int, iterations: i
                                                                       ls_iterations=ls))
         compiled = rewardspec.compile(spec, target="torch")
     env = make_env(backend, spec, compiled, num_envs, cfg.seed, device, cfg.env)
-    actions = torch.zeros(num_envs, 12, device=env.device)
+    actions = torch.zeros(num_envs, NUM_JOINTS, device=env.device)
     out = {"backend": backend, "spec": spec_path, "num_envs": num_envs, "device": str(env.device),
            "solver": f"{spec.control.solver_iterations}:{spec.control.ls_iterations}",
            "fused": env.fused}
@@ -101,7 +102,7 @@ def bench(backend: str, spec_path: str, num_envs: int, steps: int, iterations: i
 
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point."""
-    p = argparse.ArgumentParser(prog="python -m rma.bench", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m rma.inspect.bench", description=__doc__.splitlines()[0])
     p.add_argument("--backend", required=True, choices=tuple(BACKENDS))
     p.add_argument("--spec", required=True)
     p.add_argument("--num-envs", type=int, default=16)
@@ -116,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         result = bench(args.backend, args.spec, args.num_envs, args.steps, args.iterations,
                        args.device or default_device(args.backend), args.set, args.solver)
     except RMAError as exc:
-        print(f"rma.bench: error: {exc}", file=sys.stderr)
+        print(f"rma.inspect.bench: error: {exc}", file=sys.stderr)
         return 2
     for key, value in result.items():
         print(f"{key:<22} {value:,.3f}" if isinstance(value, float) else f"{key:<22} {value}")

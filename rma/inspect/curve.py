@@ -1,4 +1,4 @@
-"""``rma curve``: learning-curve PNG of every training metric (see :mod:`rma.metrics`) from run directories.
+"""``rma curve``: learning-curve PNG of every training metric (see :mod:`rma.collect.metrics`) from run directories.
 
 Reads ``<run-dir>/metrics.csv`` of each run (a resumed run appends to the same
 file; ``wall_s`` restarts in every resumed segment, so wall time is summed
@@ -24,7 +24,7 @@ import math
 import os
 
 from rma.errors import RMAError
-from rma.logger import TERM_PREFIX
+from rma.learn.logger import TERM_PREFIX
 from rma.rundir import atomic_write
 
 METRICS = ("fall_rate", "survival", "episode_length_frac", "mean_reward", "forward_speed")

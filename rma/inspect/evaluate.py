@@ -3,7 +3,7 @@
 The policy acts deterministically (mean actions).  Every env starts at
 ``spawn_level`` (0: the pit floor) with the curriculum off, runs ``seconds`` of
 simulated time, and is re-spawned when an episode ends.  Metric definitions:
-:mod:`rma.metrics`.  The whole rollout is one window: ``episodes`` (ended) =
+:mod:`rma.collect.metrics`.  The whole rollout is one window: ``episodes`` (ended) =
 ``falls`` + ``time_outs`` + ``nonfinite_ends``, ``running`` episodes were
 still going at the end, and ``fall_rate = falls / (falls + time_outs +
 running)`` (a fall probability: an unfinished episode did not fall).  The
@@ -20,11 +20,11 @@ import torch
 
 from rewardspec.progress import Bar
 from rewardspec.task.episode import UNTILTED_DEG
-from rma import checkpoint
-from rma.build import load_spec, make_env
+from rma.collect.build import load_spec, make_env
 from rma.config import from_dict, set_torch_threads
 from rma.errors import RMAError
-from rma.models import StudentPolicy
+from rma.learn import checkpoint
+from rma.learn.models import StudentPolicy
 
 
 class Policy:
@@ -71,22 +71,6 @@ def nominal_factors_of(ckpt: dict, path: str):
     return nominal_env_factors(spec.randomization, spec.terrain)
 
 
-def check_compatible(ckpt: dict, env, path: str) -> None:
-    """The checkpoint's observation layout must match the env's (same commands, same size)."""
-    if list(ckpt["commands"]) != env.command_names:
-        raise RMAError(f"{path}: trained with commands {ckpt['commands']}, the spec has {env.command_names}")
-    layout = [list(entry) for entry in env.obs_layout]
-    if ckpt.get("obs_layout") is not None and [list(e) for e in ckpt["obs_layout"]] != layout:
-        def text(entries) -> str:  # name[size]*scale~noise of each entry
-            return ", ".join(f"{e[0]}[{e[1]}]*{e[2]:g}~{e[3]:g}" for e in entries)
-
-        raise RMAError(f"{path}: trained on the observation layout ({text(ckpt['obs_layout'])}); this spec's is "
-                       f"({text(layout)})")
-    if ckpt["obs_dim"] != env.obs_dim or ckpt["factor_dim"] != env.factor_dim:
-        raise RMAError(f"{path}: obs/factor sizes {ckpt['obs_dim']}/{ckpt['factor_dim']} != "
-                       f"{env.obs_dim}/{env.factor_dim} of this spec")
-
-
 def fix_commands(env, fixed: dict[str, float]) -> None:
     """Hold the named commands at constant values (e.g. ``vel=1.0``) for the whole rollout."""
     for name, value in fixed.items():
@@ -114,7 +98,7 @@ def prepare(ckpt_path: str, backend: str, spec_path: str, num_envs: int, device:
     torch.manual_seed(seed)
     history = cfg.env.history_len if ckpt["kind"] == "student" else 0
     env = make_env(backend, spec, compiled, num_envs, seed, device, cfg.env, history_len=history)
-    check_compatible(ckpt, env, ckpt_path)
+    checkpoint.check_compatible(ckpt, env, ckpt_path)
     fix_commands(env, commands or {})
     if env.num_levels:
         if not 0 <= spawn_level <= env.num_levels:
@@ -149,7 +133,7 @@ def evaluate(ckpt_path: str, backend: str, spec_path: str, num_envs: int = 1024,
     return result
 
 
-# How the counts and rates of the table relate (printed beside them; :mod:`rma.metrics` has the definitions).
+# How the counts and rates of the table relate (printed beside them; :mod:`rma.collect.metrics` has the definitions).
 EXPLAIN = {
     "episodes": "ended in the window: falls + time_outs + nonfinite_ends",
     "nonfinite_ends": "restarted on a non-finite state or reward",

@@ -11,7 +11,7 @@ default no multisampling and no shadow pass, which this scene does not show;
 an overlay: time, forward speed, the speed command and the step's reward.
 With ``--num-envs N`` the first ``min(N, 4)`` envs are shown side by side.
 Rendering is offscreen: ``MUJOCO_GL`` when set, else the first of EGL and
-OSMesa that works here (:mod:`rma.gl`).  GIFs are written with Pillow (each
+OSMesa that works here (:mod:`rma.inspect.gl`).  GIFs are written with Pillow (each
 frame's palette by the fast octree); ``.mp4`` needs ``imageio`` with ffmpeg,
 otherwise the command says so.
 """
@@ -26,13 +26,13 @@ import numpy as np
 import torch
 
 from rewardspec.progress import Bar
-from rma import gl
-from rma.curve import check_image_out
 from rma.errors import RMAError
-from rma.evaluate import prepare
+from rma.inspect import gl
+from rma.inspect.curve import check_image_out
+from rma.inspect.evaluate import prepare
 
 _FPS_MAX = 50  # GIF frame delays are multiples of 10 ms: 50 fps at most
-_MAX_PIXELS = 4096  # --width/--height: the offscreen buffer is sized to fit (rma.gl.open_renderer), up to this
+_MAX_PIXELS = 4096  # --width/--height: the offscreen buffer is sized to fit (rma.inspect.gl.open_renderer), up to this
 MAX_TILES = 4  # envs shown side by side at most
 _CAMERA = {"distance": 1.6, "azimuth": 135.0, "elevation": -12.0}  # close enough that the A1 fills the frame
 
@@ -241,13 +241,13 @@ def write_video(path: str, frames: list[np.ndarray], fps: float) -> None:
 
 def plot_terms(path: str, run: Recording, title: str = "", fmt: str = "png") -> None:
     """An image (``fmt``: png, svg or pdf) of env 0's reward terms (scaled, per second) over the rollout, titled;
-    episode ends dashed.  User text is plain text (see :mod:`rma.curve`); the file is written atomically."""
+    episode ends dashed.  User text is plain text (see :mod:`rma.inspect.curve`); the file is written atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rma.curve import PLAIN_TEXT, save_figure, term_colors, visible
+    from rma.inspect.curve import PLAIN_TEXT, save_figure, term_colors, visible
 
     t = np.arange(run.terms.shape[0]) * run.dt
     with matplotlib.rc_context(PLAIN_TEXT):

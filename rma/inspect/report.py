@@ -3,14 +3,14 @@
 A single self-contained HTML file (images inlined as base64, inline CSS, no
 scripts, no external resources) with:
 
-1. the learning curves (:func:`rma.curve.plot_curves`);
+1. the learning curves (:func:`rma.inspect.curve.plot_curves`);
 2. a rollout's per-term reward breakdown (env 0, stacked: positive terms
    above zero, negative below, the total as a line; steps where a term was
    non-finite marked) and a table of each term's share of ``|reward|``;
-3. the eval table (:func:`rma.evaluate.evaluate`, or ``--eval-json``) against
+3. the eval table (:func:`rma.inspect.evaluate.evaluate`, or ``--eval-json``) against
    the bar of :data:`BAR`: the RMA report's numbers and this project's targets
    (``docs/RESULTS.md``), by terrain and policy kind;
-4. the rollout GIF (:mod:`rma.play`: tracking camera, checker floor, overlay);
+4. the rollout GIF (:mod:`rma.inspect.play`: tracking camera, checker floor, overlay);
 5. the spec text and its compiled terms table (``rewardspec compile``'s summary);
 6. the resolved config and the commit of the code that made the page.
 
@@ -34,8 +34,8 @@ import tempfile
 
 import numpy as np
 
-from rma.curve import visible
 from rma.errors import RMAError
+from rma.inspect.curve import visible
 from rma.rundir import atomic_write
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -68,7 +68,7 @@ img { max-width: 100%; border: 1px solid #d5dae3; }
 
 
 def _esc(text) -> str:
-    """``text`` as HTML text: escaped, with control and bidi characters shown (:func:`rma.curve.visible`)."""
+    """``text`` as HTML text: escaped, with control and bidi characters shown (:func:`rma.inspect.curve.visible`)."""
     return html.escape(visible(text), quote=True)
 
 
@@ -135,7 +135,7 @@ def plot_breakdown(run, title: str) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rma.curve import PLAIN_TEXT, term_colors
+    from rma.inspect.curve import PLAIN_TEXT, term_colors
 
     with matplotlib.rc_context(PLAIN_TEXT):
         return _breakdown(plt, term_colors, run, title)
@@ -244,7 +244,7 @@ def _table(head: list[str], rows: list[list[str]], numeric: set[int] = frozenset
 
 
 def _curves_png(run_dir: str) -> bytes:
-    from rma.curve import plot_curves
+    from rma.inspect.curve import plot_curves
 
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "curve.png")
@@ -254,7 +254,7 @@ def _curves_png(run_dir: str) -> bytes:
 
 
 def _gif(spec, run) -> bytes:
-    from rma.play import frame_every, render, write_video
+    from rma.inspect.play import frame_every, render, write_video
 
     every = frame_every(run.dt, 25.0)  # 25 fps keeps the page small
     frames = render(spec, run, *_GIF_SIZE, every=every)
@@ -275,7 +275,7 @@ def _eval_result(eval_json, ckpt, backend, spec_path, envs, seconds, device) -> 
         except ValueError as exc:
             raise RMAError(f"--eval-json {eval_json}: not JSON ({exc})") from None
         return check_eval_result(result, eval_json)
-    from rma.evaluate import evaluate
+    from rma.inspect.evaluate import evaluate
 
     return evaluate(ckpt, backend, spec_path, envs, seconds, device)
 
@@ -289,17 +289,17 @@ def write_report(run_dir: str, out: str, checkpoint: str | None = None, backend:
     if eval_envs < 1 or eval_seconds <= 0 or play_seconds <= 0:
         raise RMAError("--eval-envs must be >= 1 and --eval-seconds/--play-seconds > 0")
     config = load_run(run_dir)
-    from rma import gl
+    from rma.inspect import gl
 
     gl.choose()  # the GIF renders with MuJoCo, which reads MUJOCO_GL when the eval's backend first imports it
     backend = backend or config.get("backend") or "torch_mujoco"
     spec_path = spec or config.get("spec") or ""
     ckpt = checkpoint or os.path.join(run_dir, "checkpoints", "latest.pt")
     from rewardspec.dsl.report import summary
-    from rma.build import load_spec
+    from rma.collect.build import load_spec
     from rma.config import default_device
-    from rma.evaluate import table_rows
-    from rma.play import plot_title, record
+    from rma.inspect.evaluate import table_rows
+    from rma.inspect.play import plot_title, record
 
     device = device or default_device(backend)
     spec_obj, compiled = load_spec(spec_path)

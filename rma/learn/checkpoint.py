@@ -32,8 +32,8 @@ import torch
 
 from rma.config import from_dict
 from rma.errors import RMAError
-from rma.models import ActorCritic, AdaptationModule
-from rma.normalizer import RunningNormalizer
+from rma.learn.models import ActorCritic, AdaptationModule
+from rma.learn.normalizer import RunningNormalizer
 from rma.rundir import atomic_write
 
 FORMAT = "rma-checkpoint"
@@ -135,6 +135,22 @@ def spec_hash(spec) -> str:
         obs.pop("where", None)
         obs["expr"] = render(ir["observations"][obs["name"]])
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def check_compatible(ckpt: dict, env, path: str) -> None:
+    """The checkpoint's observation layout must match the env's (same commands, same size)."""
+    if list(ckpt["commands"]) != env.command_names:
+        raise RMAError(f"{path}: trained with commands {ckpt['commands']}, the spec has {env.command_names}")
+    layout = [list(entry) for entry in env.obs_layout]
+    if ckpt.get("obs_layout") is not None and [list(e) for e in ckpt["obs_layout"]] != layout:
+        def text(entries) -> str:  # name[size]*scale~noise of each entry
+            return ", ".join(f"{e[0]}[{e[1]}]*{e[2]:g}~{e[3]:g}" for e in entries)
+
+        raise RMAError(f"{path}: trained on the observation layout ({text(ckpt['obs_layout'])}); this spec's is "
+                       f"({text(layout)})")
+    if ckpt["obs_dim"] != env.obs_dim or ckpt["factor_dim"] != env.factor_dim:
+        raise RMAError(f"{path}: obs/factor sizes {ckpt['obs_dim']}/{ckpt['factor_dim']} != "
+                       f"{env.obs_dim}/{env.factor_dim} of this spec")
 
 
 def check_spec(ckpt: dict, spec_sha256: str, path: str, flag: str, allow: bool) -> bool:

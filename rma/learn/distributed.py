@@ -1,7 +1,7 @@
 """Multi-process training (``torchrun --nproc-per-node N -m rma train ...``): NCCL on GPU, gloo on CPU.
 
 Each rank runs its own envs with its own seed; PPO all-reduces gradients, the
-KL and the normaliser moments (see :mod:`rma.ppo`, :mod:`rma.normalizer`), so
+KL and the normaliser moments (see :mod:`rma.learn.ppo`, :mod:`rma.learn.normalizer`), so
 all ranks hold identical networks.  Rank 0 writes the run directory.
 """
 

@@ -1,6 +1,6 @@
 """RMA networks: env-factor encoder mu, base policy pi, critic, adaptation module phi, deployable student.
 
-Shapes: ``obs`` (N, obs_dim) is x_t with a_{t-1} inside (see :mod:`rma.env`),
+Shapes: ``obs`` (N, obs_dim) is x_t with a_{t-1} inside (see :mod:`rma.collect.env`),
 ``factors`` (N, 19) are the privileged env factors e_t, ``history`` (N, 50,
 obs_dim) the last 50 observations (oldest first).  Everything takes
 *normalised* inputs; normalisers live beside the networks in checkpoints.

@@ -1,6 +1,6 @@
 """rsl_rl-style PPO: rollout storage, GAE, clipped surrogate and value losses, adaptive learning rate.
 
-Usage per iteration (see :mod:`rma.runner`)::
+Usage per iteration (see :mod:`rma.learn.runner`)::
 
     for _ in range(num_steps_per_env):
         actions = ppo.act(obs, factors)
@@ -25,7 +25,7 @@ from __future__ import annotations
 import torch
 
 from rma.config import PPOConfig
-from rma.models import ActorCritic
+from rma.learn.models import ActorCritic
 
 
 class RolloutStorage:

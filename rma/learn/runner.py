@@ -27,16 +27,16 @@ import time
 import torch
 
 from rewardspec.state import NUM_JOINTS
-from rma import checkpoint
-from rma.collect import make_collector
+from rma.collect.collector import make_collector
+from rma.collect.env import RMAEnv
 from rma.config import TrainConfig, to_dict
-from rma.distributed import Dist, broadcast_module
-from rma.env import RMAEnv
 from rma.errors import RMAError
-from rma.logger import RunLogger
-from rma.models import ActorCritic
-from rma.normalizer import RunningNormalizer
-from rma.ppo import PPO
+from rma.learn import checkpoint
+from rma.learn.distributed import Dist, broadcast_module
+from rma.learn.logger import RunLogger
+from rma.learn.models import ActorCritic
+from rma.learn.normalizer import RunningNormalizer
+from rma.learn.ppo import PPO
 
 NONFINITE_PATIENCE = 3  # iterations with every env non-finite before the run stops
 

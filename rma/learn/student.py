@@ -6,22 +6,22 @@ its own estimates lead to (RMA's on-policy regression).  Each env step gives
 one batch of ``num_envs`` (history, z) pairs and one Adam step on
 ``MSE(z_hat, z)``.  The student checkpoint holds the frozen teacher networks
 and phi; deployed, it needs only the observation history (see
-:class:`rma.models.StudentPolicy`), never the env factors.
+:class:`rma.learn.models.StudentPolicy`), never the env factors.
 """
 
 from __future__ import annotations
 
 import torch
 
-from rma.checkpoint import build_policy
+from rma.collect.env import RMAEnv
 from rma.config import TrainConfig
-from rma.distributed import Dist, broadcast_module
-from rma.env import RMAEnv
 from rma.errors import RMAError
-from rma.logger import RunLogger
-from rma.models import AdaptationModule
-from rma.ppo import _all_reduce_gradients
-from rma.runner import Loop
+from rma.learn.checkpoint import build_policy
+from rma.learn.distributed import Dist, broadcast_module
+from rma.learn.logger import RunLogger
+from rma.learn.models import AdaptationModule
+from rma.learn.ppo import _all_reduce_gradients
+from rma.learn.runner import Loop
 
 
 class StudentRunner(Loop):

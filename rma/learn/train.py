@@ -13,8 +13,8 @@ import time
 
 import torch
 
-from rma import checkpoint, rundir
-from rma.build import load_spec, make_env
+from rma import rundir
+from rma.collect.build import load_spec, make_env
 from rma.config import (
     DEFAULT_ITERATIONS,
     TrainConfig,
@@ -26,10 +26,10 @@ from rma.config import (
     to_dict,
     validate,
 )
-from rma.distributed import init, rank_device, shutdown
 from rma.errors import RMAError
-from rma.evaluate import check_compatible
-from rma.logger import RunLogger, limit_text
+from rma.learn import checkpoint
+from rma.learn.distributed import init, rank_device, shutdown
+from rma.learn.logger import RunLogger, limit_text
 
 # flags copied into the config when given; on --resume they override the stored run config
 _FLAGS = ("backend", "spec", "phase", "teacher", "init_from", "num_envs", "iterations", "seed", "device", "max_minutes",
@@ -184,16 +184,16 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
         logger = RunLogger(cfg.run_dir, enabled=dist.is_main, total=cfg.iterations, start=start, quiet=quiet)
         logger.write_config(to_dict(cfg))
         if cfg.phase == "teacher":
-            from rma.runner import TeacherRunner
+            from rma.learn.runner import TeacherRunner
 
             runner = TeacherRunner(cfg, env, dist, logger, t_start)
         else:
-            from rma.student import StudentRunner
+            from rma.learn.student import StudentRunner
 
             runner = StudentRunner(cfg, env, dist, logger, t_start, teacher, cfg.teacher)
         checkpoint.check_size(runner.payload(), os.path.join(cfg.run_dir, "checkpoints", "latest.pt"))  # not after
         if warm is not None:
-            check_compatible(warm, env, f"--init-from {cfg.init_from}")
+            checkpoint.check_compatible(warm, env, f"--init-from {cfg.init_from}")
             runner.warm_start(warm)
         if ckpt:
             try:
