@@ -20,7 +20,7 @@ is one policy step of one env, ``control.decimation`` physics steps.  Columns, p
   loop).  Two warm-up calls (JIT) excluded; ``--raw-steps`` calls timed to ``block_until_ready``, best of
   ``--repeats``.
 * ``iteration``: whole teacher iterations (collection + PPO update, as ``rma train`` runs them) in env steps/s at
-  ``--iter-envs`` envs (default: the largest ``--envs``), measured by ``rma.bench.bench`` (its ``--solver``
+  ``--iter-envs`` envs (default: the largest ``--envs``), measured by ``rma.inspect.bench.bench`` (its ``--solver``
   option, so ``backend`` / ``env`` / ``collect`` steps/s and ``first_iteration_s`` come along in the JSON);
   ``iteration_over_raw`` = that / ``raw_<iter-envs>`` when that count is among ``--envs``.
 * ``consistency``: check 3 of ``rewardspec consistency`` (``rewardspec.consistency.check_rollout``):
@@ -170,8 +170,8 @@ def raw_throughput(spec, setting: tuple[int, int], num_envs: int, steps: int, re
 
 def iteration_bench(spec_path: str, setting: tuple[int, int], num_envs: int, steps: int, iterations: int,
                     device: str) -> dict:
-    """``rma.bench.bench`` at this setting, and the non-finite counts of the env it measured."""
-    import rma.bench as rma_bench
+    """``rma.inspect.bench.bench`` at this setting, and the non-finite counts of the env it measured."""
+    import rma.inspect.bench as rma_bench
 
     captured = {}
     make_env = rma_bench.make_env
@@ -390,7 +390,7 @@ def markdown(report: dict) -> str:
     lines += [
         "",
         f"Raw: `jit(vmap({c['decimation']} x mjx.step))` on the batched model, fixed PD torques of the start pose, "
-        f"{c['raw_steps']} env steps, best of {c['repeats']}, JIT excluded. Whole iteration: `rma.bench` "
+        f"{c['raw_steps']} env steps, best of {c['repeats']}, JIT excluded. Whole iteration: `rma.inspect.bench` "
         f"(collection + PPO update), {c['bench_iterations']} iterations. Consistency: check 3 of "
         f"`rewardspec consistency`, {c['rollout_s']} s, {c['rollout_envs']} envs, MJX vs MuJoCo C at the spec's "
         "setting, worst field's max abs error over its `ROLLOUT_TOL` (<= 1 = ok). Non-finite: env steps masked "
@@ -450,8 +450,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--iter-envs", type=int, help="envs of the iteration bench and training (default: max --envs)")
     p.add_argument("--raw-steps", type=int, default=50, help="timed env steps of the raw loop (default 50)")
     p.add_argument("--repeats", type=int, default=2, help="raw loop repeats, the best counts (default 2)")
-    p.add_argument("--bench-steps", type=int, default=50, help="rma.bench --steps (default 50)")
-    p.add_argument("--bench-iterations", type=int, default=3, help="rma.bench --iterations (default 3)")
+    p.add_argument("--bench-steps", type=int, default=50, help="rma.inspect.bench --steps (default 50)")
+    p.add_argument("--bench-iterations", type=int, default=3, help="rma.inspect.bench --iterations (default 3)")
     p.add_argument("--rollout-s", type=float, default=1.0, help="consistency rollout seconds (default 1)")
     p.add_argument("--rollout-envs", type=int, default=8, help="consistency rollout envs (default 8, >= 2)")
     p.add_argument("--train-minutes", type=float, help="flat-walk column: minutes of training for all settings "
