@@ -6,7 +6,8 @@
 #   train:<spec>:<minutes>:<num_envs>    fresh or resumed teacher run in runs/<spec>-teacher (resume: put the
 #                                        tarball a previous call returned at runs/<spec>-teacher.tgz, carry "runs")
 #   train:<spec>:<minutes>:<num_envs>:<run>  the same, warm-started (--init-from runs/<run>) in runs/<spec>-warm-teacher
-#   student:<spec>:<minutes>:<num_envs>  student run in runs/<spec>-student from the teacher's latest.pt
+#   student:<spec>:<minutes>:<num_envs>[:<run>]  student run in runs/<spec>-student from the latest.pt of the
+#                                        teacher run runs/<run> (default runs/<spec>-teacher)
 #   eval:<spec>:<phase>[:<cmd>=<value>]  rma eval, 1024 robots x 20 s, JSON into $OUT; the phase names the run dir
 #                                        runs/<spec>-<phase> (teacher, student, warm-teacher); a command pins it
 #   solvers:<envs>[:<train minutes>]     bench/solver_table.py, the MJX solver-setting table (issue 17 §5): raw
@@ -46,13 +47,14 @@ run_step() {
         --iterations 3 ${b:+--solver "$b"} --json "$OUT/bench_${spec}_${a:-8192}_${b/:/-}.json" 2>&1 \
         | grep -v warp | tee "$OUT/bench_${spec}_${a:-8192}_${b/:/-}.log" ;;
     train|student)
-      mins="${a:-5}"; rd="runs/${spec}-${c:+warm-}${kind/train/teacher}"
+      mins="${a:-5}"; rd="runs/${spec}-student"
+      if [ "$kind" = train ]; then rd="runs/${spec}-${c:+warm-}teacher"; fi
       if [ -f "$rd.tgz" ]; then tar xzf "$rd.tgz"; fi
       if [ -d "$rd" ]; then args=(--resume "$rd");
       elif [ "$kind" = train ]; then args=(--backend mjx --spec "specs/${spec}.yaml" --run-dir "$rd" --num-envs "${b:-4096}"
         ${c:+--init-from "runs/$c"});
       else args=(--backend mjx --spec "specs/${spec}.yaml" --phase student --num-envs "${b:-4096}" \
-        --teacher "runs/${spec}-teacher/checkpoints/latest.pt" --run-dir "$rd"); fi
+        --teacher "runs/${c:-${spec}-teacher}/checkpoints/latest.pt" --run-dir "$rd"); fi
       # shellcheck disable=SC2086  # $EXTRA: extra trainer flags, e.g. EXTRA="--set ppo.learning_rate=3e-4"
       timeout "$(python3 -c "print(int(${mins} * 60 + 90))")" $RMA train "${args[@]}" ${EXTRA:-} --iterations 100000 \
         --max-minutes "$mins" --quiet 2>&1 | grep -v warp | tail -40
