@@ -95,3 +95,31 @@ def test_curves_read_runs_logged_before_the_episode_reward_names(tmp_path):
     (tmp_path / "metrics.csv").write_text("iteration,steps,wall_s,fall_rate,term/alive\n0,10,1.0,1.0,0.5\n")
     curve = load_curve(str(tmp_path))
     assert curve["terms"] == {"alive": [0.5]} and curve["fall_rate"] == [1.0] and math.isnan(curve["survival"][0])
+
+
+def test_a_student_run_gets_its_loss_beside_the_episode_return(tmp_path):
+    """`rma curve` of a teacher and its student: the z-regression loss and the episode return get panels."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rma.inspect import curve as curve_mod
+
+    teacher, student = tmp_path / "teacher", tmp_path / "student"
+    for run, extra in ((teacher, ""), (student, ",latent_mse")):
+        run.mkdir()
+        rows = [f"{i},{10 * (i + 1)},{1.0 + i},0.0,{20.0 + i}" + (f",{0.1 / (i + 1)}" if extra else "")
+                for i in range(3)]
+        (run / "metrics.csv").write_text(f"iteration,steps,wall_s,fall_rate,episode_reward{extra}\n" + "\n".join(rows))
+    curves = [curve_mod.load_curve(str(d)) for d in (teacher, student)]
+    assert curves[1]["latent_mse"] == pytest.approx([0.1, 0.05, 0.1 / 3]) and math.isnan(curves[0]["latent_mse"][0])
+    fig = curve_mod._draw(plt, [str(teacher), str(student)], curves, ["teacher", "student"], "steps")
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert curve_mod.LABELS["latent_mse"] in labels and curve_mod.LABELS["episode_reward"] in labels
+    loss = fig.axes[labels.index(curve_mod.LABELS["latent_mse"])]
+    assert [len(line.get_xdata()) for line in loss.get_lines()] == [0, 3]  # the teacher logs none
+    plt.close(fig)
+    teacher_only = curve_mod._draw(plt, [str(teacher)], curves[:1], ["teacher"], "steps")
+    assert len(teacher_only.axes) == 6  # no student: the figure is as before
+    plt.close(teacher_only)

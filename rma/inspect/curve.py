@@ -30,7 +30,10 @@ from rma.rundir import atomic_write
 METRICS = ("fall_rate", "survival", "episode_length_frac", "mean_reward", "forward_speed")
 LABELS = {"fall_rate": "fall rate (falls / (falls + time-outs + running))", "survival": "survival (envs not fallen)",
           "episode_length_frac": "episode length / episode_s", "mean_reward": "mean reward per step",
-          "forward_speed": "forward speed (m/s)"}
+          "forward_speed": "forward speed (m/s)", "episode_reward": "episode return (mean ended-episode sum)",
+          "latent_mse": "student z-regression loss (latent MSE)"}
+STUDENT_METRICS = ("episode_reward", "latent_mse")
+"""Panels added when any run is a student's (it logs ``latent_mse``): its loss beside the episode return."""
 _LEGACY_TERM_PREFIX = "term/"  # metrics.csv columns of runs logged before Episode_Reward/
 PLAIN_TEXT = {"text.parse_math": False, "text.usetex": False}  # matplotlib rcParams: user text is never math
 IMAGE_FORMATS = ("png", "svg", "pdf")
@@ -86,7 +89,7 @@ def load_curve(run_dir: str) -> dict:
         raise RMAError(f"{path}: no iterations logged yet")
     columns = list(rows[0])
     term_columns = {c[len(p):]: c for p in (TERM_PREFIX, _LEGACY_TERM_PREFIX) for c in columns if c.startswith(p)}
-    out: dict = {k: [] for k in ("steps", "wall_s", *METRICS)}
+    out: dict = {k: [] for k in ("steps", "wall_s", *METRICS, *STUDENT_METRICS)}
     out["terms"] = {name: [] for name in term_columns}
     offset, last = 0.0, 0.0
     try:
@@ -97,7 +100,7 @@ def load_curve(run_dir: str) -> dict:
             last = wall
             out["steps"].append(float(row["steps"]))
             out["wall_s"].append(offset + wall)
-            for key in METRICS:
+            for key in (*METRICS, *STUDENT_METRICS):
                 out[key].append(_number(row.get(key)))
             for name, column in term_columns.items():
                 out["terms"][name].append(_number(row.get(column)))
@@ -144,7 +147,10 @@ def plot_curves(run_dirs: list[str], out: str, labels: list[str] | None = None, 
 
 def _draw(plt, run_dirs: list[str], curves: list[dict], labels: list[str], x: str):
     """The figure of :func:`plot_curves`; legends get their artists explicitly (labels may start with '_')."""
-    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
+    student = any(not math.isnan(v) for c in curves for v in c["latent_mse"])
+    metrics = (*METRICS, *STUDENT_METRICS) if student else METRICS
+    columns = (len(metrics) + 2) // 2  # the metric panels and the terms panel, two rows
+    fig, axes = plt.subplots(2, columns, figsize=(14 * columns / 3, 7.5))
     panels = list(axes.flat)
     styles = ("-", "--", ":", "-.")
     names = list(dict.fromkeys(name for c in curves for name in c["terms"]))  # a term keeps its colour in every run
@@ -152,7 +158,7 @@ def _draw(plt, run_dirs: list[str], curves: list[dict], labels: list[str], x: st
     legends: dict[int, list] = {0: [], len(panels) - 1: []}  # panel -> [(artist, label)]
     for i, (c, label) in enumerate(zip(curves, labels, strict=True)):
         xs = c["steps"] if x == "steps" else [w / 60 for w in c["wall_s"]]
-        for j, (ax, key) in enumerate(zip(panels, METRICS, strict=False)):
+        for j, (ax, key) in enumerate(zip(panels, metrics, strict=False)):
             line = ax.plot(*_finite(xs, c[key]), lw=1.2, label=label)[0]
             legends[0] += [(line, label)] if j == 0 else []
         for name, values in c["terms"].items():
@@ -160,7 +166,7 @@ def _draw(plt, run_dirs: list[str], curves: list[dict], labels: list[str], x: st
             line = panels[-1].plot(*_finite(xs, values), ls=styles[i % len(styles)], lw=1.0, color=color[name],
                                    label=prefix + visible(name))[0]
             legends[len(panels) - 1].append((line, line.get_label()))
-    for ax, key in zip(panels, METRICS, strict=False):
+    for ax, key in zip(panels, metrics, strict=False):
         ax.set_ylabel(LABELS[key])
         if not any(not math.isnan(v) for c in curves for v in c[key]):  # e.g. a run logged before this metric
             ax.text(0.5, 0.5, "not in metrics.csv", ha="center", va="center", transform=ax.transAxes, color="0.4")
