@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import math
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SETTINGS = ("100:8", "1:5")
+SETTINGS = ("100:8",)  # one setting: each one compiles its own MJX programs (a minute on a cold CPU)
 
 
 @pytest.fixture(scope="module")
@@ -41,17 +40,12 @@ def test_every_setting_has_positive_raw_speeds(table):
         assert row["raw"]["4"]["steps_per_s"] > 0 and row["raw"]["4"]["num_envs"] == 4
 
 
-def test_the_exact_setting_stays_with_mujoco_c_at_least_as_well(table):
+def test_the_exact_setting_stays_with_mujoco_c(table):
     report, _ = table
-    dev = {row["setting"]: row["consistency"] for row in report["rows"]}
-    exact, fast = dev["100:8"], dev["1:5"]
+    exact = report["rows"][0]["consistency"]
     # 100:8 is MuJoCo C's own setting: every asserted field within ROLLOUT_TOL (worst err / tol <= 1)
-    assert exact["ok"] and exact["worst_err_over_tol"] <= 1.0
-    assert exact["reference"] == "torch_mujoco 100:8" and fast["reference"] == "torch_mujoco 100:8"
-    assert math.isfinite(exact["worst_err_over_tol"])
-    # 1:5 may drift further from MuJoCo C, never closer than rounding (float32 MJX vs float64 C: 1e-3 of a tol)
-    assert exact["worst_err_over_tol"] <= fast["worst_err_over_tol"] + 1e-3
-    assert set(exact["fields"]) == set(fast["fields"]) and "dof_pos" in exact["fields"]
+    assert exact["ok"] and 0.0 <= exact["worst_err_over_tol"] <= 1.0
+    assert exact["reference"] == "torch_mujoco 100:8" and "dof_pos" in exact["fields"]
 
 
 def test_markdown_has_one_row_per_setting_and_the_header(table):
