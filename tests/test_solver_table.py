@@ -2,22 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
+from bench_helpers import ROOT, load_bench
 
-ROOT = Path(__file__).resolve().parents[1]
 SETTINGS = ("100:8",)  # one setting: each one compiles its own MJX programs (a minute on a cold CPU)
 
 
 @pytest.fixture(scope="module")
 def tool():
-    spec = importlib.util.spec_from_file_location("solver_table", ROOT / "bench" / "solver_table.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_bench("solver_table")
 
 
 @pytest.fixture(scope="module")
