@@ -4,6 +4,7 @@ import math
 
 import pytest
 import torch
+from ppo_helpers import fill_rollout
 
 from rma.config import TrainConfig, apply_overrides, from_dict, to_dict
 from rma.errors import RMAError
@@ -62,9 +63,7 @@ def test_ppo_update_raises_the_advantage_weighted_likelihood():
     model = ActorCritic(5, 3, 2, cfg.model)
     ppo = PPO(model, cfg.ppo, 16, 5, 3, 2, "cpu")
     obs, fac = torch.randn(16, 5), torch.randn(16, 3)
-    for _ in range(8):
-        actions = ppo.act(obs, fac)
-        ppo.process_env_step(-actions.square().sum(-1), torch.zeros(16), torch.zeros(16))  # reward: a near 0
+    fill_rollout(ppo, [(obs, fac)] * 8, lambda t, actions: -actions.square().sum(-1))  # reward: a near 0
     ppo.compute_returns(obs, fac)
     s = ppo.storage
     old = s.log_probs.clone()

@@ -10,6 +10,7 @@ import sys
 import pytest
 import torch
 import yaml
+from ppo_helpers import fill_rollout
 from test_rma_train import SMALL, STAND
 
 from rma.config import TrainConfig
@@ -70,13 +71,10 @@ def _filled_ppo(seed, invalid, garbage_reward):
     cfg.model.actor_hidden = cfg.model.critic_hidden = cfg.model.encoder_hidden = (32,)
     ppo = PPO(ActorCritic(5, 3, 2, cfg.model), cfg.ppo, 16, 5, 3, 2, "cpu")
     gen = torch.Generator().manual_seed(1)
-    for t in range(8):
-        obs, fac = torch.randn(16, 5, generator=gen), torch.randn(16, 3, generator=gen)
-        actions = ppo.act(obs, fac)
-        rewards = torch.where(invalid[t], garbage_reward, -actions.square().sum(-1))
-        ppo.process_env_step(rewards, torch.zeros(16, dtype=torch.bool), torch.zeros(16, dtype=torch.bool),
-                             ~invalid[t])
-    ppo.compute_returns(obs, fac)
+    steps = [(torch.randn(16, 5, generator=gen), torch.randn(16, 3, generator=gen)) for _ in range(8)]
+    fill_rollout(ppo, steps, lambda t, actions: torch.where(invalid[t], garbage_reward, -actions.square().sum(-1)),
+                 valid=~invalid)
+    ppo.compute_returns(*steps[-1])
     return ppo
 
 

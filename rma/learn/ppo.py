@@ -2,11 +2,9 @@
 
 Usage per iteration (see :mod:`rma.learn.runner`)::
 
-    for _ in range(num_steps_per_env):
-        actions = ppo.act(obs, factors)
-        obs, factors, rewards, dones, time_outs = env.step(actions) ...
-        ppo.process_env_step(rewards, dones, time_outs, valid)
-    ppo.compute_returns(obs, factors)
+    rollout = collector.collect()          # (T, N, ...) rows, either driver (rma.collect.collector)
+    ppo.store_rollout(rollout.obs, ...)    # storage, time-out bootstrap, validity
+    ppo.compute_returns(last_obs, last_factors)
     losses = ppo.update()
 
 All tensors stay on the device; ``update`` returns tensors (read them once per
@@ -40,7 +38,7 @@ class RolloutStorage:
         self.log_probs, self.values, self.rewards, self.dones = buf(), buf(), buf(), buf()
         self.valid = buf()  # 1.0 where the step was finite, 0.0 where its sample must not be learnt from
         self.returns, self.advantages = buf(), buf()
-        self.num_steps, self.step = num_steps, 0
+        self.num_steps = num_steps
 
 
 def gae(rewards, values, dones, last_values, gamma: float, lam: float, valid=None):
@@ -76,30 +74,10 @@ class PPO:
         self.storage = RolloutStorage(cfg.num_steps_per_env, num_envs, obs_dim, factor_dim, num_actions, device)
 
     @torch.no_grad()
-    def act(self, obs: torch.Tensor, factors: torch.Tensor) -> torch.Tensor:
-        """Sample actions for normalised ``obs``/``factors`` and record what ``update`` needs."""
-        s, t = self.storage, self.storage.step
-        dist = self.model.distribution(obs, factors)
-        actions = dist.sample()
-        s.obs[t], s.factors[t], s.actions[t] = obs, factors, actions
-        s.values[t] = self.model.value(obs, factors)
-        s.log_probs[t] = dist.log_prob(actions).sum(-1)
-        s.mu[t], s.sigma[t] = dist.mean, dist.stddev
-        return actions
-
-    @torch.no_grad()
-    def process_env_step(self, rewards: torch.Tensor, dones: torch.Tensor, time_outs: torch.Tensor,
-                         valid: torch.Tensor | None = None) -> None:
-        """Store the step's rewards/dones/validity; bootstrap time-outs with V(s_t) as rsl_rl does."""
-        s, t = self.storage, self.storage.step
-        self._store_outcome(t, s.values[t], rewards, dones, time_outs, valid)
-        s.step += 1
-
-    @torch.no_grad()
     def store_rollout(self, obs, factors, actions, log_probs, values, mu, sigma, rewards, dones, time_outs,
                       valid=None) -> None:
-        """Fill the storage with a whole ``(T, N, ...)`` rollout (a fused collector's), as ``act`` +
-        ``process_env_step`` would have step by step (``valid`` bool (T, N), None: all valid)."""
+        """Fill the storage with a whole ``(T, N, ...)`` rollout (a collector's, either driver); time-outs
+        bootstrap with V(s_t) as rsl_rl does (``valid`` bool (T, N), None: all valid)."""
         s = self.storage
         s.obs.copy_(obs)
         s.factors.copy_(factors)
@@ -108,19 +86,13 @@ class PPO:
         s.values.copy_(values)
         s.mu.copy_(mu)
         s.sigma.copy_(sigma)
-        self._store_outcome(slice(None), values, rewards, dones, time_outs, valid)
-        s.step = s.num_steps
-
-    def _store_outcome(self, at, values, rewards, dones, time_outs, valid) -> None:
-        """Rewards, dones and validity into storage rows ``at`` (one step ``t``, or every step)."""
-        s = self.storage
         # a time-out is not a failure: add the discounted value the episode would have gone on to earn
         reward = rewards + self.cfg.gamma * values * time_outs.float()
         if valid is None:
             valid = torch.ones(dones.shape, dtype=torch.bool, device=dones.device)
-        s.rewards[at] = torch.where(valid, reward, 0.0)  # an invalid reward never reaches the returns
-        s.dones[at] = torch.where(valid, dones.float(), 1.0)  # an invalid step ended (reset) its episode
-        s.valid[at] = valid.float()
+        s.rewards.copy_(torch.where(valid, reward, 0.0))  # an invalid reward never reaches the returns
+        s.dones.copy_(torch.where(valid, dones.float(), 1.0))  # an invalid step ended (reset) its episode
+        s.valid.copy_(valid.float())
 
     @torch.no_grad()
     def compute_returns(self, last_obs: torch.Tensor, last_factors: torch.Tensor) -> None:
@@ -135,12 +107,11 @@ class PPO:
         s.advantages = torch.where(s.valid > 0, (adv - mean) / (std + 1e-8), 0.0)
 
     def update(self) -> dict[str, torch.Tensor | None]:
-        """Run the PPO epochs over minibatches; returns mean losses (tensors) and resets the storage.
+        """Run the PPO epochs over minibatches; returns mean losses (tensors).
 
         Without a valid sample in the rollout (on every rank) nothing is updated and the losses are None.
         """
         cfg, s = self.cfg, self.storage
-        s.step = 0
         if self._global_valid_count() == 0:  # the one host read of the rollout's validity
             return {"surrogate": None, "value": None, "entropy": None, "kl": None,
                     "learning_rate": self.lr.clone(), "noise_std": self.model.std.detach().mean()}

@@ -184,7 +184,6 @@ class TeacherRunner(Loop):
     def collect(self) -> torch.Tensor:
         """Fill the PPO storage with one rollout and compute its returns; returns the reward sum (device)."""
         self.env.stats.reset()
-        self.ppo.storage.step = 0  # a new rollout (also when the last one was not used for an update)
         self.model.train()
         with torch.no_grad():
             r = self.collector.collect()
