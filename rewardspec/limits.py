@@ -39,6 +39,7 @@ BOUNDS = {
     "width": 8192,  # each hidden layer, latent_dim, adaptation_channels
     "layers": 16,  # hidden layers of one network
     "history": 10_000,  # env.history_len: steps the adaptation module reads
+    "window": 100_000,  # best_window: iterations averaged to rank checkpoints
     "seconds": 86_400.0,  # simulated seconds: episode_s, eval/play --seconds, report --eval/--play-seconds
     "seed": (1 << 32) - 1,  # --seed (numpy's bound); seeds are >= 0
     "magnitude": 1e6,  # |x| of a run-time number and of its products (see MAGNITUDE_NOTE)

@@ -88,6 +88,8 @@ class TrainConfig:
     save_interval: int = 50  # iterations between checkpoints
     save_minutes: float = 2.0  # ... or minutes of wall time, whichever comes first
     keep_checkpoints: bool = True  # also keep model_<iteration>.pt every save_interval (else latest.pt only)
+    best_metric: str = "episode_reward"  # checkpoints/best.pt: best window mean of this metric ("-x": lowest; "": off)
+    best_window: int = 50  # iterations averaged for best_metric (see rma.learn.best)
     max_minutes: float = 0.0  # stop cleanly (and checkpoint) after this much wall time; 0 = no time limit
     torch_threads: int = 0  # torch intra-op threads; 0 = 1 on a CPU device (the simulator owns the cores)
     spec_sha256: str = ""  # rma.learn.checkpoint.spec_hash of the spec (set by the trainer, checked on resume and eval)
@@ -248,7 +250,7 @@ _COUNTS = (("ppo.num_steps_per_env", 1, "steps_per_env"), ("ppo.num_learning_epo
            ("ppo.num_mini_batches", 1, "minibatches"), ("student.num_steps_per_env", 1, "steps_per_env"),
            ("env.history_len", 1, "history"), ("model.latent_dim", 1, "width"),
            ("model.adaptation_channels", 1, "width"), ("torch_threads", 0, None), ("num_envs", 1, "envs"),
-           ("seed", 0, "seed"))
+           ("seed", 0, "seed"), ("best_window", 1, "window"))
 # (field, low, high, low included): floats in a range
 _RANGES = (("ppo.learning_rate", 0.0, math.inf, True), ("student.learning_rate", 0.0, math.inf, True),  # 0: frozen
            ("ppo.max_grad_norm", 0.0, math.inf, False), ("student.max_grad_norm", 0.0, math.inf, False),

@@ -8,8 +8,9 @@
 #   train:<spec>:<minutes>:<num_envs>:<run>  the same, warm-started (--init-from runs/<run>) in runs/<spec>-warm-teacher
 #   student:<spec>:<minutes>:<num_envs>[:<run>]  student run in runs/<spec>-student from the latest.pt of the
 #                                        teacher run runs/<run> (default runs/<spec>-teacher)
-#   eval:<spec>:<phase>[:<cmd>=<value>]  rma eval, 1024 robots x 20 s, JSON into $OUT; the phase names the run dir
-#                                        runs/<spec>-<phase> (teacher, student, warm-teacher); a command pins it
+#   eval:<spec>:<phase>[/best][:<cmd>=<value>]  rma eval, 1024 robots x 20 s, JSON into $OUT; the phase names the
+#                                        run dir runs/<spec>-<phase> (teacher, student, warm-teacher), its latest.pt
+#                                        or with /best its best.pt (rma.learn.best); a command pins it
 #   solvers:<envs>[:<train minutes>]     bench/solver_table.py, the MJX solver-setting table (issue 17 §5): raw
 #                                        mjx.step at each of <envs> (comma-separated, e.g. 4096,8192), whole
 #                                        iterations, consistency vs MuJoCo C, non-finite steps per M, for the
@@ -68,9 +69,11 @@ run_step() {
       cp "$OUT"/solvers/solver_table.{md,json} "$OUT/" 2>/dev/null
       tar czf "$OUT/solvers.tgz" -C "$OUT" solvers && rm -rf "$OUT/solvers" ;;
     eval)
-      timeout 120 $RMA eval --checkpoint "runs/${spec}-${a}/checkpoints/latest.pt" --backend mjx --spec "specs/${spec}.yaml" \
-        --num-envs 1024 --seconds 20 ${b:+--command "$b"} --json "$OUT/eval_${spec}_${a}${b:+_${b/=/-}}.json" 2>&1 \
-        | grep -v warp | tail -30 ;;
+      local phase="${a%%/*}" ckpt=latest tag=""
+      if [[ "$a" == */* ]]; then ckpt="${a#*/}"; tag="-$ckpt"; fi
+      timeout 120 $RMA eval --checkpoint "runs/${spec}-${phase}/checkpoints/${ckpt}.pt" --backend mjx \
+        --spec "specs/${spec}.yaml" --num-envs 1024 --seconds 20 ${b:+--command "$b"} \
+        --json "$OUT/eval_${spec}_${phase}${tag}${b:+_${b/=/-}}.json" 2>&1 | grep -v warp | tail -30 ;;
   esac
 }
 for group in ${STEPS:-bench:plain:8192}; do

@@ -197,6 +197,18 @@ def test_max_minutes_stops_cleanly_with_a_checkpoint(spec_path, tmp_path):
     assert os.listdir(os.path.join(run, "checkpoints")) == ["latest.pt"]  # keep_checkpoints=false
 
 
+def test_best_checkpoint_holds_the_best_logged_window(spec_path, tmp_path):
+    run = tmp_path / "best"
+    train(flags(spec_path, run, num_envs=4, iterations=4, save_interval=1),
+          SMALL + FAST_PPO + ["keep_checkpoints=false", "best_metric=mean_reward", "best_window=1"], quiet=True)
+    scores = [float(r["mean_reward"]) for r in rows(run)]
+    best = checkpoint.load(os.path.join(run, "checkpoints", "best.pt"))
+    top = max(range(len(scores)), key=scores.__getitem__)
+    assert best["iteration"] == top + 1 == best["best"]["iteration"]  # saved right after the best iteration
+    assert best["best"]["value"] == pytest.approx(scores[top], rel=1e-6)
+    assert checkpoint.load(os.path.join(run, "checkpoints", "latest.pt"))["best"] == best["best"]  # resumes it
+
+
 def test_eval_cli_writes_the_metrics_json(spec_path, teacher, tmp_path, capsys):
     out = tmp_path / "eval.json"
     ckpt = os.path.join(teacher, "checkpoints", "model_1.pt")
@@ -270,6 +282,8 @@ def test_ddp_two_gloo_processes(spec_path, tmp_path):
     (["train", "--backend", "torch_mujoco", "--spec", "specs/plain.yaml", "--set", "ppo.gama=1"], "unknown key"),
     (["train", "--backend", "torch_mujoco", "--spec", "specs/plain.yaml", "--phase", "student"], "--teacher"),
     (["train", "--resume", "/nonexistent/run"], "not an rma run directory"),
+    (["train", "--backend", "torch_mujoco", "--spec", "specs/plain.yaml", "--set", "best_metric=speed"],
+     "best_metric 'speed': not a metric the run logs"),
 ])
 def test_bad_input_is_one_line_exit_2(argv, message):
     res = subprocess.run([sys.executable, "-m", "rma", *argv], cwd=ROOT, capture_output=True, text=True, timeout=120)

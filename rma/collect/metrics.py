@@ -36,6 +36,11 @@ import torch
 
 from rewardspec.task.episode import FALL_AXES
 
+# The scalar metrics :meth:`EpisodeStats.read` returns (besides its per-term ``reward_terms`` dict).
+WINDOW_METRICS = ("episodes", "falls", "time_outs", "nonfinite_ends", "running", "fall_rate", "survival",
+                  "episode_reward", "episode_length_s", "episode_length_frac", "forward_speed", "tracking_error",
+                  "max_terrain_level", "mean_terrain_level", "total_climb_height")
+
 
 class EpisodeStats:
     """Masked sums on the device; :meth:`read` does the only host transfer."""

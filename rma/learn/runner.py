@@ -2,7 +2,8 @@
 
 :class:`Loop` owns what every run needs: the iteration counter, steps/s,
 logging, checkpoints every ``save_interval`` iterations or ``save_minutes`` of
-wall time (atomic, ``checkpoints/latest.pt``), and the ``max_minutes`` stop.
+wall time (atomic, ``checkpoints/latest.pt``; ``checkpoints/best.pt`` when the
+window score of ``best_metric`` improved, see :mod:`rma.learn.best`), and the ``max_minutes`` stop.
 A killed run loses at most one checkpoint interval; ``--resume`` restores
 networks, normalisers, optimiser, learning rate, RNG states and the iteration
 count from ``latest.pt``, and the curriculum's spawn rings (same env count).
@@ -32,6 +33,7 @@ from rma.collect.env import RMAEnv
 from rma.config import TrainConfig, to_dict
 from rma.errors import RMAError
 from rma.learn import checkpoint
+from rma.learn.best import BestCheckpoint
 from rma.learn.distributed import Dist, broadcast_module
 from rma.learn.logger import RunLogger
 from rma.learn.models import ActorCritic
@@ -53,11 +55,17 @@ class Loop:
         self.total_steps = 0
         self.device = env.device
         self.nonfinite_streak = 0  # consecutive iterations in which every env step was non-finite
+        self.best = BestCheckpoint(cfg.best_metric, cfg.best_window)
 
     @property
     def latest_path(self) -> str:
         """``<run-dir>/checkpoints/latest.pt``."""
         return os.path.join(self.cfg.run_dir, "checkpoints", "latest.pt")
+
+    @property
+    def best_path(self) -> str:
+        """``<run-dir>/checkpoints/best.pt``."""
+        return os.path.join(self.cfg.run_dir, "checkpoints", "best.pt")
 
     def learn(self) -> dict:
         """Train until ``cfg.iterations`` (total, counting resumed ones; 0: none) or ``max_minutes``; last metrics."""
@@ -82,6 +90,7 @@ class Loop:
                            steps_per_s=steps_per_iter / max(took, 1e-9),
                            nonfinite_total=nonfinite["nonfinite_total"], nonfinite=nonfinite["by_name"])
             self.logger.log(self.iteration - 1, metrics)
+            self.best.add(metrics)
             self._check_finite(nonfinite, steps_per_iter)
             elapsed = time.time() - self.t_start
             # stop if the next iteration (and a checkpoint) would not fit in the allowed wall time
@@ -130,24 +139,30 @@ class Loop:
         return bool(value.item())
 
     def save(self, keep: bool = False) -> None:
-        """Write ``latest.pt`` (and ``model_<iteration>.pt`` when ``keep``) on the main rank."""
+        """Write ``latest.pt`` (``model_<iteration>.pt`` when ``keep``, ``best.pt`` when the score improved) on the
+        main rank."""
         if not self.dist.is_main:
             return
+        improved = self.best.improved(self.iteration)
         payload = {"kind": self.kind, "iteration": self.iteration, "total_steps": self.total_steps,
                    "config": to_dict(self.cfg), "obs_dim": self.env.obs_dim, "factor_dim": self.env.factor_dim,
                    "num_actions": NUM_JOINTS, "commands": self.env.command_names, "spec_name": self.env.spec.name,
                    "obs_layout": [list(entry) for entry in self.env.obs_layout],
                    "rng": checkpoint.rng_state(), "env_rng": self.env.rng_state(),
-                   "spawn_level": self.env.spawn_levels().cpu() if self.env.curriculum else None, **self.payload()}
+                   "spawn_level": self.env.spawn_levels().cpu() if self.env.curriculum else None,
+                   "best": self.best.record(), **self.payload()}
         checkpoint.save(self.latest_path, payload)
         if keep:
             checkpoint.save(os.path.join(self.cfg.run_dir, "checkpoints", f"model_{self.iteration}.pt"), payload)
+        if improved:
+            checkpoint.save(self.best_path, payload)
 
     def restore_common(self, ckpt: dict) -> None:
         """Iteration count and RNG states from a checkpoint."""
         self.iteration = int(ckpt["iteration"])
         self.total_steps = int(ckpt.get("total_steps", 0))
         checkpoint.set_rng_state(ckpt["rng"])
+        self.best.restore(ckpt.get("best"))
         if "env_rng" in ckpt:
             self.env.set_rng_state(ckpt["env_rng"])
         levels = ckpt.get("spawn_level")

@@ -28,6 +28,7 @@ from rma.config import (
 )
 from rma.errors import RMAError
 from rma.learn import checkpoint
+from rma.learn.best import check_metric
 from rma.learn.distributed import init, rank_device, shutdown
 from rma.learn.logger import RunLogger, limit_text
 
@@ -86,6 +87,7 @@ def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> Train
     if cfg.num_envs < 1:
         raise RMAError(f"--num-envs {cfg.num_envs}: must be >= 1")
     validate(cfg)  # sizes, counts and rates against rewardspec.limits.BOUNDS, before anything is built
+    check_metric(cfg.best_metric)
     if not cfg.run_dir:
         stem = os.path.splitext(os.path.basename(cfg.spec))[0] or "run"
         cfg.run_dir = os.path.join("runs", f"{stem}-{cfg.phase}-{time.strftime('%Y%m%d-%H%M%S')}")
