@@ -88,6 +88,7 @@ class TrainConfig:
     save_interval: int = 50  # iterations between checkpoints
     save_minutes: float = 2.0  # ... or minutes of wall time, whichever comes first
     keep_checkpoints: bool = True  # also keep model_<iteration>.pt every save_interval (else latest.pt only)
+    random_first_episode: bool = False  # first episodes time out at a uniform step (legged_gym init_at_random_ep_len)
     best_metric: str = "episode_reward"  # checkpoints/best.pt: best window mean of this metric ("-x": lowest; "": off)
     best_window: int = 50  # iterations averaged for best_metric (see rma.learn.best)
     max_minutes: float = 0.0  # stop cleanly (and checkpoint) after this much wall time; 0 = no time limit

@@ -61,6 +61,7 @@ class EpisodeState(NamedTuple):
     engine: Any  # the engine state es (or None: a stateful backend)
     commands: Any  # (N, C) current commands
     episode_length: Any  # (N,) policy steps since the last reset
+    time_limit: Any  # (N,) the episode times out when episode_length reaches it (max_episode_length but see Task)
     episode_reward: Any  # (N,) sum of reward * dt so far
     episode_terms: Any  # (N, T) per-term sums of term * dt so far
     episode_max_level: Any  # (N,) highest terrain level reached this episode
@@ -117,11 +118,16 @@ class Task:
 
     ``compiled`` is a :class:`rewardspec.Compiled` of the same target as ``xp``;
     ``obs_noise`` scales the spec's observation noise (0 turns it off);
-    ``curriculum`` enables the stairs curriculum where the terrain has one.  The observation and
-    the metrics are the spec's (``Compiled.observe``, ``Compiled.metrics``).
+    ``curriculum`` enables the stairs curriculum where the terrain has one;
+    ``random_first_episode`` makes the first episode of each env (the one :func:`episode_reset` starts) time out
+    at a uniform whole step in ``[1, max_episode_length]`` instead of ``max_episode_length`` (legged_gym's
+    ``init_at_random_ep_len``): envs that start together then time out apart, and every later episode runs the
+    full ``episode_s``.  Its clocks (gait, pushes, command resampling) still start at 0; only the limit moves.
+    The observation and the metrics are the spec's (``Compiled.observe``, ``Compiled.metrics``).
     """
 
-    def __init__(self, compiled, *, obs_noise: float = 0.0, curriculum: bool = True, promote_levels: int = 2):
+    def __init__(self, compiled, *, obs_noise: float = 0.0, curriculum: bool = True, promote_levels: int = 2,
+                 random_first_episode: bool = False):
         spec = compiled.spec
         self.compiled, self.spec = compiled, spec
         self.dt = float(spec.control.dt)
@@ -135,6 +141,7 @@ class Task:
         self.num_levels = int(terrain.num_levels) if terrain.type == "pit_stairs" else 0
         self.max_init_level = int(terrain.max_init_level) if terrain.type == "pit_stairs" else 0
         self.promote_levels = int(promote_levels)
+        self.random_first_episode = bool(random_first_episode)
         self.tracks = "tracking" in spec.metrics  # forward_speed is held against a commanded value
         self.termination_names = list(spec.terminations)
         self.gravity_upright = upright_gravity(spec)
@@ -147,8 +154,10 @@ class Task:
         self.push_vel = float(rand.push_vel)
         nc = len(self.command_names)
         # uniform draws per env and step: commands at reset, commands at resample, obs noise, curriculum ring,
-        # and the push's xy velocity (only when the spec pushes, so that other specs keep their draws)
-        widths = {"reset": nc, "resample": nc, "noise": self.obs_dim, "ring": 1, "push": 2 if pushes else 0}
+        # the push's xy velocity (only when the spec pushes, so that other specs keep their draws), and the first
+        # episode's time limit (only with random_first_episode)
+        widths = {"reset": nc, "resample": nc, "noise": self.obs_dim, "ring": 1, "push": 2 if pushes else 0,
+                  "first_limit": 1 if self.random_first_episode else 0}
         self._slices, self.num_uniforms = {}, 0
         for what, width in widths.items():
             self._slices[what] = (self.num_uniforms, self.num_uniforms + width)
@@ -173,8 +182,15 @@ class Task:
         (0 on a plane), from the ring column of ``u`` (N, num_uniforms)."""
         return xp.floor(self.draws(u, "ring")[:, 0] * (self.max_init_level + 1.0))
 
+    def first_time_limit(self, xp, u, like):
+        """The time limits (N,) of the first episodes: ``max_episode_length``, or with ``random_first_episode`` a
+        uniform whole step in ``[1, max_episode_length]`` from the first_limit column of ``u``."""
+        if not self.random_first_episode:
+            return like * 0.0 + self.max_episode_length
+        return xp.floor(self.draws(u, "first_limit")[:, 0] * self.max_episode_length) + 1.0
+
     def initial(self, xp, u, like, dof_vel=None, engine=None, spawn=None):
-        """An :class:`EpisodeState` of fresh episodes (no actions yet); ``u`` (N, num_uniforms), ``like`` any (N,)
+        """An :class:`EpisodeState` of first episodes (no actions yet); ``u`` (N, num_uniforms), ``like`` any (N,)
         float array, ``dof_vel`` (N, 12) the fresh envs' joint velocities (default 0), ``engine`` their engine
         state, ``spawn`` (N,) their rings (default 0)."""
         zero = like * 0.0
@@ -184,6 +200,7 @@ class Task:
             engine=engine,
             commands=self.draw_commands(xp, self.draws(u, "reset")),
             episode_length=zero,
+            time_limit=self.first_time_limit(xp, u, zero),
             episode_reward=zero,
             episode_terms=xp.stack([zero] * len(self.term_names), axis=-1) if self.term_names else zero[:, None][:, :0],
             episode_max_level=zero,
@@ -260,7 +277,7 @@ class Task:
         terminated, why = self.compiled.terminations(state, commands)
         terminated = terminated & ~invalid
         fall_cause = self.fall_cause(xp, state["projected_gravity"], why, terminated)
-        time_out = (length >= self.max_episode_length) & ~terminated & ~invalid
+        time_out = (length >= ep.time_limit) & ~terminated & ~invalid
         done = terminated | time_out | invalid
         reward = xp.where(invalid, 0.0, reward)
         ep_reward = ep.episode_reward + reward
@@ -303,7 +320,9 @@ class Task:
     def restart(self, xp, ep: EpisodeState, reset, u):
         """Zero the episode sums and gait where ``reset`` (bool (N,)), draw those commands, resample due ones."""
         keep = xp.where(reset, 0.0, 1.0)
-        ep = ep._replace(episode_length=ep.episode_length * keep, episode_reward=ep.episode_reward * keep,
+        ep = ep._replace(episode_length=ep.episode_length * keep,
+                         time_limit=xp.where(reset, self.max_episode_length, ep.time_limit),  # later: full episodes
+                         episode_reward=ep.episode_reward * keep,
                          episode_terms=ep.episode_terms * keep[:, None], episode_max_level=ep.episode_max_level * keep,
                          gait=restart_gait(xp, ep.gait, reset))
         if not self.command_names:

@@ -26,11 +26,12 @@ def load_spec(path: str):
 
 
 def make_env(backend_name: str, spec, compiled, num_envs: int, seed: int, device: str, cfg: EnvConfig,
-             history_len: int = 0, fused: bool | None = None):
+             history_len: int = 0, fused: bool | None = None, random_first_episode: bool = False):
     """Build ``backend_name`` for ``spec`` and wrap it in an :class:`RMAEnv` on ``device``.
 
     ``history_len`` > 0 keeps the student's observation history; ``fused`` forces the driver
-    (default: fused for MJX on an accelerator)."""
+    (default: fused for MJX on an accelerator); ``random_first_episode``: training's desynchronised first
+    time-outs (:class:`~rewardspec.task.Task`)."""
     from rewardspec.backends import BackendError, make
     from rma.collect.env import RMAEnv
 
@@ -43,4 +44,5 @@ def make_env(backend_name: str, spec, compiled, num_envs: int, seed: int, device
         backend = make(backend_name, spec, num_envs, seed=seed, device=device)
     except BackendError as exc:
         raise RMAError(f"backend {backend_name}: {exc}") from None
-    return RMAEnv(backend, compiled, cfg, device=device, seed=seed, history_len=history_len, fused=fused)
+    return RMAEnv(backend, compiled, cfg, device=device, seed=seed, history_len=history_len, fused=fused,
+                  random_first_episode=random_first_episode)

@@ -42,10 +42,11 @@ class Step:
     out: StepOut  # everything the task yielded for the step, the per-term rewards included
 
 
-def make_task(compiled, cfg: EnvConfig) -> Task:
-    """The :class:`~rewardspec.task.Task` of ``compiled`` under the trainer's env settings."""
+def make_task(compiled, cfg: EnvConfig, random_first_episode: bool = False) -> Task:
+    """The :class:`~rewardspec.task.Task` of ``compiled`` under the trainer's env settings (``random_first_episode``:
+    training's desynchronised first time-outs, see :class:`~rewardspec.task.Task`)."""
     return Task(compiled, obs_noise=cfg.noise_level if cfg.add_noise else 0.0, curriculum=cfg.curriculum,
-                promote_levels=cfg.promote_levels)
+                promote_levels=cfg.promote_levels, random_first_episode=random_first_episode)
 
 
 class StepwiseDriver:
@@ -122,23 +123,24 @@ class RMAEnv:
     """Vectorised env over ``backend`` (``rewardspec.backends.make``) and ``compiled`` (torch target).
 
     ``history_len`` > 0 keeps that many observations for the student (:attr:`history`);
-    ``fused`` picks the driver (default: fused for MJX on an accelerator).  The env and its driver
+    ``fused`` picks the driver (default: fused for MJX on an accelerator); ``random_first_episode`` desynchronises
+    the first time-outs (training only, see :class:`~rewardspec.task.Task`).  The env and its driver
     share one :class:`~rewardspec.task.Task` (:attr:`task`): over ``compiled`` step by step, over the
     spec's JAX target when fused.
     """
 
     def __init__(self, backend, compiled, cfg: EnvConfig, device="cpu", seed: int = 0, history_len: int = 0,
-                 fused: bool | None = None):
+                 fused: bool | None = None, random_first_episode: bool = False):
         self.backend, self.compiled, self.cfg = backend, compiled, cfg
         self.spec = compiled.spec
         self.device = torch.device(device)
         self.num_envs = int(backend.num_envs)
         self.fused = FusedDriver.supported(backend, self.device) if fused is None else bool(fused)
         if self.fused:  # the one Task of the fused path is over the spec's JAX target, compiled here once
-            self.task = make_task(rewardspec.compile(self.spec, target="jax"), cfg)
+            self.task = make_task(rewardspec.compile(self.spec, target="jax"), cfg, random_first_episode)
             self.driver = FusedDriver(backend, self.task, self.device, seed)
         else:
-            self.task = make_task(compiled, cfg)
+            self.task = make_task(compiled, cfg, random_first_episode)
             self.driver = StepwiseDriver(backend, self.task, self.device, seed)
         self.dt = self.task.dt
         self.command_names, self.term_names = self.task.command_names, self.task.term_names

@@ -182,7 +182,8 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
         seed = cfg.seed + 10007 * dist.rank + start  # each rank (and each resumed segment) its own stream
         torch.manual_seed(seed)
         history = cfg.env.history_len if cfg.phase == "student" else 0  # the teacher never reads a history
-        env = make_env(cfg.backend, spec, compiled, cfg.num_envs, seed, device, cfg.env, history_len=history)
+        env = make_env(cfg.backend, spec, compiled, cfg.num_envs, seed, device, cfg.env, history_len=history,
+                       random_first_episode=cfg.random_first_episode)
         logger = RunLogger(cfg.run_dir, enabled=dist.is_main, total=cfg.iterations, start=start, quiet=quiet)
         logger.write_config(to_dict(cfg))
         if cfg.phase == "teacher":
