@@ -1,5 +1,6 @@
-"""bench/brax_peer.py (issue 17 §6): the brax adapter of our episode maps obs, reward and the done / time-out /
-truncation flags as brax's trainer and evaluator read them, and its evaluator counts as ``rma eval`` does.
+"""bench/brax_peer.py (issue 17 §6; its parts bench/brax_peer_*.py): the brax adapter of our episode maps obs,
+reward and the done / time-out / truncation flags as brax's trainer and evaluator read them, and its evaluator
+counts as ``rma eval`` does.
 
 brax is no dependency of the project: without it these tests skip.  They run the episode over a kinematic
 stand-in engine (the trunk sinks by 0.04 m per step times the mean |action|; no physics, so no MJX compile):
@@ -23,6 +24,11 @@ import rewardspec  # noqa: E402
 from rewardspec.backends import _common  # noqa: E402
 from rewardspec.robot import a1  # noqa: E402
 from rewardspec.task import episode_step  # noqa: E402
+
+load_bench("brax_peer")  # the driver: it puts bench/ on sys.path, where its parts import one another by name
+from brax_peer_env import PeerEnv  # noqa: E402
+from brax_peer_eval import Evaluator  # noqa: E402
+from brax_peer_hparams import brax_hyperparameters, epochs_for  # noqa: E402
 
 SINK = 0.04  # m per step at |action| 1: from the 0.30 m spawn, base_height < 0.15 (a fall) on the 4th step
 
@@ -64,17 +70,12 @@ class KinematicEngine:
 
 
 @pytest.fixture(scope="module")
-def tool():
-    return load_bench("brax_peer")
-
-
-@pytest.fixture(scope="module")
 def spec():
     return dataclasses.replace(rewardspec.load(str(ROOT / "specs" / "a1_flat_walk.yaml")), episode_s=0.2)
 
 
-def make_env(tool, spec, **kw):
-    return tool.PeerEnv(spec, engine=KinematicEngine(spec), **kw)
+def make_env(spec, **kw):
+    return PeerEnv(spec, engine=KinematicEngine(spec), **kw)
 
 
 def rollout(env, actions, n=3, seed=0):
@@ -87,8 +88,8 @@ def rollout(env, actions, n=3, seed=0):
     return out
 
 
-def test_step_is_our_episode_step(tool, spec):
-    env = make_env(tool, spec)
+def test_step_is_our_episode_step(spec):
+    env = make_env(spec)
     values = [1.0, 0.3, 1.0, 1.0, 1.0, 1.0, 0.0]  # a fall (step 5) and a fresh episode after it
     states = rollout(env, values)
     ours = jax.jit(lambda ep, a, u: episode_step(env.task, jnp, env.engine, ep, a, u)[1])
@@ -105,8 +106,8 @@ def test_step_is_our_episode_step(tool, spec):
 
 
 @pytest.mark.parametrize("mode", ["bootstrap", "truncation"])
-def test_time_out_flags(tool, spec, mode):
-    env = make_env(tool, spec, time_out=mode)
+def test_time_out_flags(spec, mode):
+    env = make_env(spec, time_out=mode)
     t = env.episode_steps
     states = rollout(env, [0.0] * (t + 1))
     for i, (s, out) in enumerate(states[1:], start=1):
@@ -119,8 +120,8 @@ def test_time_out_flags(tool, spec, mode):
     assert float(states[t][0].pipeline_state.episode_length.max()) == 0.0  # our episode restarted itself
 
 
-def test_fall_ends_without_truncation_or_time_out(tool, spec):
-    env = make_env(tool, spec)
+def test_fall_ends_without_truncation_or_time_out(spec):
+    env = make_env(spec)
     states = rollout(env, [1.0] * 5)
     fell, after = states[4][0], states[5][0]
     np.testing.assert_array_equal(fell.done, 1.0)
@@ -138,10 +139,10 @@ def test_fall_ends_without_truncation_or_time_out(tool, spec):
     np.testing.assert_array_equal(after.info["episode_metrics"]["fall"], 0.0)
 
 
-def test_brax_eval_wrapper_reads_our_episode(tool, spec):
+def test_brax_eval_wrapper_reads_our_episode(spec):
     from brax.envs.wrappers.training import EvalWrapper
 
-    env = EvalWrapper(make_env(tool, spec))
+    env = EvalWrapper(make_env(spec))
     state = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(1), 2))
     step = jax.jit(env.step)
     for _ in range(6):  # falls at step 4; brax's eval counts the first episode only
@@ -152,13 +153,12 @@ def test_brax_eval_wrapper_reads_our_episode(tool, spec):
     np.testing.assert_array_equal(m.episode_metrics["fall"], 1.0)
 
 
-def test_evaluator_counts_like_rma_eval(tool, spec):
+def test_evaluator_counts_like_rma_eval(spec):
     from rma.config import EnvConfig
 
-    env = tool.PeerEnv(spec, engine=KinematicEngine(spec), env_cfg=EnvConfig(curriculum=False), spawn_zero=True)
+    env = PeerEnv(spec, engine=KinematicEngine(spec), env_cfg=EnvConfig(curriculum=False), spawn_zero=True)
     n = 4
-    result = tool.Evaluator(spec, lambda p, obs: jnp.ones((obs.shape[0], 12)) * p, n, 10 * env.task.dt,
-                            env=env)(jnp.float32(1.0))
+    result = Evaluator(env, lambda p, obs: jnp.ones((obs.shape[0], 12)) * p, n, 10 * env.task.dt)(jnp.float32(1.0))
     # every env falls on steps 4 and 8 and is 2 steps into its third episode at the end (10 steps)
     assert (result["episodes"], result["falls"], result["time_outs"], result["running"]) == (2 * n, 2 * n, 0, n)
     assert result["fall_rate"] == pytest.approx(2 / 3)  # falls / (falls + time_outs + running)
@@ -167,14 +167,14 @@ def test_evaluator_counts_like_rma_eval(tool, spec):
     assert result["episode_length_frac"] == pytest.approx(4 / env.episode_steps)
 
 
-def test_hyperparameters_follow_rma_config(tool):
+def test_hyperparameters_follow_rma_config():
     from rma.config import TrainConfig, apply_overrides
 
     cfg = apply_overrides(TrainConfig(), ["ppo.learning_rate=3e-4", "ppo.schedule=fixed"])
-    kwargs, _ = tool.brax_hyperparameters(cfg, 4096, 1000, "bootstrap")
+    kwargs, _ = brax_hyperparameters(cfg, 4096, 1000, "bootstrap")
     assert kwargs["batch_size"] * kwargs["num_minibatches"] == 4096 and kwargs["unroll_length"] == 24
     assert kwargs["learning_rate"] == 3e-4 and kwargs["learning_rate_schedule"] is None
     assert kwargs["vf_loss_coefficient"] == 2.0 and kwargs["clipping_epsilon_value"] == 0.2
     assert kwargs["bootstrap_on_timeout"] and not kwargs["wrap_env"]
-    assert tool.epochs_for(373, 8) == (8, 47)  # a prime: 376 iterations, 3 more
-    assert tool.epochs_for(360, 8) == (8, 45)  # a divisor: exact
+    assert epochs_for(373, 8) == (8, 47)  # a prime: 376 iterations, 3 more
+    assert epochs_for(360, 8) == (8, 45)  # a divisor: exact
