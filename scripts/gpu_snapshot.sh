@@ -19,6 +19,7 @@ cat >.gpu/run.sh <<RUN
 set -euo pipefail
 rm -rf /tmp/tree && mkdir -p /tmp/tree && tar xf .gpu/tree.tar -C /tmp/tree
 cp -r .whl .whl_src /tmp/tree/
+if [ -d .whl_peer ]; then cp -r .whl_peer /tmp/tree/; fi  # the peer step's brax wheels, when carried
 if [ -d runs ]; then cp -rn runs /tmp/tree/; fi  # committed run dirs travel in the work tree (the snapshot's win)
 cd /tmp/tree && env COMMIT=$short OUT="\$OUT" "\$@" bash scripts/gpu_session.sh
 RUN
