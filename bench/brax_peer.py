@@ -23,7 +23,7 @@ another by name; tests load it with ``tests/bench_helpers.load_bench`` and then 
 * ``brax_peer_hparams.py``: rma's PPO settings mapped onto ``ppo.train`` (printed, and in the JSON), its
   networks, the split into epochs, and the shim brax 0.14.2 needs on JAX 0.10;
 * ``brax_peer_runs.py``: the two runs at one budget in env steps, and their evaluation curves;
-* ``brax_peer_report.py``: the side-by-side table, and where the report was made (device, versions, commit).
+* ``brax_peer_report.py``: the side-by-side table and the versions it ran on (device and commit: ``bench_common.py``).
 
 Brax (``brax==0.14.2``, ``brax.training.agents.ppo.train``) is not a dependency of the project (nor of its tests,
 which skip without it).  What ``ppo.train`` imports beyond the project's own packages: brax, jaxopt, ml_collections,
@@ -55,10 +55,11 @@ HERE = str(Path(__file__).resolve().parent)  # where the parts are: sys.path[0] 
 if HERE not in sys.path:
     sys.path.insert(0, HERE)
 
+from bench_common import commit, device_name  # noqa: E402
 from brax_peer_common import BRAX_ERROR, PROG, UsageError  # noqa: E402  (first: the setup before JAX)
 from brax_peer_env import TIME_OUT_MODES  # noqa: E402
 from brax_peer_hparams import train_config  # noqa: E402
-from brax_peer_report import commit, device_name, fmt_rate, markdown, versions  # noqa: E402
+from brax_peer_report import fmt_rate, markdown, versions  # noqa: E402
 from brax_peer_runs import brax_train, rma_evals, rma_train  # noqa: E402
 
 

@@ -1,14 +1,8 @@
 """The report of bench/brax_peer.py: ``brax_peer.md``'s side-by-side table (:func:`markdown`) of the report dict
-:func:`brax_peer.run` fills, the number formats the runs print too, and what the report records of where it ran
-(:func:`device_name`, :func:`versions`, :func:`commit`)."""
+:func:`brax_peer.run` fills, the number formats the runs print too, and the versions it ran on (:func:`versions`;
+device and commit come from ``bench_common.py``)."""
 
 from __future__ import annotations
-
-import os
-import subprocess
-from pathlib import Path
-
-from brax_peer_common import ROOT
 
 
 def fmt_rate(v) -> str:
@@ -80,26 +74,6 @@ def markdown(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def device_name() -> str:
-    try:
-        import jax
-
-        d = jax.devices()[0]
-        if d.platform != "cpu":
-            return f"{d.device_kind} ({d.platform})"
-    except Exception:  # noqa: BLE001 - a name only
-        pass
-    cpu = "CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = "CPU " + line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores"
-
-
 def versions() -> dict:
     """Versions of what the two trainers run on (the GPU image brings its own flax / optax / jax)."""
     from importlib import metadata
@@ -111,16 +85,3 @@ def versions() -> dict:
         except metadata.PackageNotFoundError:
             out[name] = None
     return out
-
-
-def commit() -> str:
-    if os.environ.get("COMMIT"):
-        return os.environ["COMMIT"]
-    try:
-        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                             timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                               capture_output=True, text=True, timeout=10).stdout.strip()
-        return (sha + (" (uncommitted changes)" if dirty else "")) if sha else "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"

@@ -21,28 +21,16 @@ import json
 import math
 import shlex
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-from brax_peer_common import PROG, ROOT
+from bench_common import run_logged
+from brax_peer_common import PROG
 from brax_peer_env import PeerEnv
 from brax_peer_eval import Evaluator, brax_act, rma_policy
 from brax_peer_hparams import brax_hyperparameters, epochs_for, jax_compat, network_factory, train_config
 from brax_peer_report import fmt_short
-
-
-def _run(cmd: list[str], log: Path, timeout: float) -> int:
-    """``cmd`` from the project root, its output appended to ``log``: its exit status (124 past ``timeout``)."""
-    with open(log, "a") as fh:
-        fh.write(f"$ {shlex.join(cmd)}\n")
-        fh.flush()
-        try:
-            return subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, timeout=timeout, cwd=ROOT).returncode
-        except subprocess.TimeoutExpired:
-            fh.write(f"timed out after {timeout:.0f} s\n")
-            return 124
 
 
 def read_metrics_csv(path: Path) -> list[dict]:
@@ -93,7 +81,7 @@ def rma_train(args, out: Path, report: dict) -> dict:
         if args.device:
             cmd += ["--device", args.device]
         t0 = time.perf_counter()
-        rc = _run(cmd, out / "rma_train.log", timeout)
+        rc = run_logged(cmd, out / "rma_train.log", timeout)
         side.update(command=shlex.join(cmd[1:]), train_rc=rc, train_wall_s=round(time.perf_counter() - t0, 1))
         if rc != 0:
             raise RuntimeError(f"rma train exited {rc} (see {out / 'rma_train.log'})")
@@ -181,7 +169,7 @@ def rma_evals(args, out: Path, report: dict, per_epoch: int, epochs: int, late) 
                "--json", str(js)]
         if args.device:
             cmd += ["--device", args.device]
-        rc = _run(cmd, out / "rma_eval.log", 600)
+        rc = run_logged(cmd, out / "rma_eval.log", 600)
         if rc == 0 and js.is_file():
             m = json.loads(js.read_text())
             side["rma_eval"] = {k: m.get(k) for k in ("fall_rate", "tracking_error", "forward_speed", "episodes",

@@ -54,16 +54,18 @@ import datetime
 import gc
 import json
 import math
-import os
-import platform
 import shlex
 import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+HERE = str(Path(__file__).resolve().parent)  # bench/: sys.path[0] when run as a script, not when a test loads it
+if HERE not in sys.path:
+    sys.path.insert(0, HERE)
+from bench_common import commit, device_name, run_logged  # noqa: E402
+
 DEFAULT_SETTINGS = "100:8,4:5,2:4,1:5"
 PROG = "solver_table"
 COLUMNS = ("raw", "iteration", "consistency", "walk")
@@ -244,17 +246,6 @@ def derived_spec(spec_path: str, setting: tuple[int, int], out_dir: Path) -> Pat
     return path
 
 
-def _run(cmd: list[str], log: Path, timeout: float) -> int:
-    with open(log, "a") as fh:
-        fh.write(f"$ {shlex.join(cmd)}\n")
-        fh.flush()
-        try:
-            return subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, timeout=timeout, cwd=ROOT).returncode
-        except subprocess.TimeoutExpired:
-            fh.write(f"timed out after {timeout:.0f} s\n")
-            return 124
-
-
 def train_and_eval(args, setting, ref_setting, iterations: int, cap_min: float, out_dir: Path) -> dict:
     """``rma train`` for ``iterations`` at ``setting``, then ``rma eval`` at it and at ``ref_setting``."""
     spec = derived_spec(args.train_spec, setting, out_dir)
@@ -266,7 +257,7 @@ def train_and_eval(args, setting, ref_setting, iterations: int, cap_min: float, 
     if args.device:
         train += ["--device", args.device]
     t0 = time.perf_counter()
-    rc = _run(train, log, cap_min * 60 + 120)
+    rc = run_logged(train, log, cap_min * 60 + 120)
     out = {"train_rc": rc, "train_wall_s": round(time.perf_counter() - t0, 1), "iterations_asked": iterations,
            "run_dir": str(run_dir)}
     if (run_dir / "metrics.csv").is_file():
@@ -291,7 +282,7 @@ def train_and_eval(args, setting, ref_setting, iterations: int, cap_min: float, 
               "--seconds", str(args.eval_seconds), "--json", str(js), "--allow-spec-change"]
         if args.device:
             ev += ["--device", args.device]
-        rc = _run(ev, log, 300)
+        rc = run_logged(ev, log, 300)
         if rc == 0 and js.is_file():
             m = json.loads(js.read_text())
             out[f"eval_{name}"] = {"on": tag(on), "fall_rate": m.get("fall_rate"),
@@ -403,42 +394,6 @@ def markdown(report: dict) -> str:
                      f"{c['eval_envs']} robots x {c['eval_seconds']} s on MJX at its own setting and at "
                      f"{report['rows'][0]['setting']}.")
     return "\n".join(lines) + "\n"
-
-
-def device_name() -> str:
-    try:
-        import jax
-
-        d = jax.devices()[0]
-        if d.platform != "cpu":
-            return f"{d.device_kind} ({d.platform})"
-    except Exception:  # noqa: BLE001 - a name only
-        pass
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"CPU {cpu}, {os.cpu_count()} cores"
-
-
-def commit() -> str:
-    if os.environ.get("COMMIT"):
-        return os.environ["COMMIT"]
-    try:
-        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                             timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                               capture_output=True, text=True, timeout=10).stdout.strip()
-        return (sha + (" (uncommitted changes)" if dirty else "")) if sha else "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
-# ------------------------------------------------------------------ driver
 
 
 def build_parser() -> argparse.ArgumentParser:
