@@ -12,6 +12,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def fmt_rate(v) -> str:
+    """A count or a rate, short: ``12.35 M``, ``980 k``, ``512`` (an int), ``51.2``; ``–`` for none."""
+    if v is None:
+        return "–"
+    if v >= 1e6:
+        return f"{v / 1e6:.2f} M"
+    if v >= 1e3:
+        return f"{v / 1e3:.0f} k"
+    return f"{v}" if isinstance(v, int) else f"{v:.1f}"
+
+
 def run_logged(cmd: list[str], log: Path, timeout: float) -> int:
     """``cmd`` from the project root, its output appended to ``log``: its exit status (124 past ``timeout``)."""
     with open(log, "a") as fh:

@@ -55,11 +55,11 @@ HERE = str(Path(__file__).resolve().parent)  # where the parts are: sys.path[0] 
 if HERE not in sys.path:
     sys.path.insert(0, HERE)
 
-from bench_common import commit, device_name  # noqa: E402
+from bench_common import commit, device_name, fmt_rate  # noqa: E402
 from brax_peer_common import BRAX_ERROR, PROG, UsageError  # noqa: E402  (first: the setup before JAX)
 from brax_peer_env import TIME_OUT_MODES  # noqa: E402
 from brax_peer_hparams import train_config  # noqa: E402
-from brax_peer_report import fmt_rate, markdown, versions  # noqa: E402
+from brax_peer_report import markdown, versions  # noqa: E402
 from brax_peer_runs import brax_train, rma_evals, rma_train  # noqa: E402
 
 

@@ -4,16 +4,7 @@ device and commit come from ``bench_common.py``)."""
 
 from __future__ import annotations
 
-
-def fmt_rate(v) -> str:
-    """A count or a rate, short: ``12.35 M``, ``980 k``, ``512``; ``–`` for none."""
-    if v is None:
-        return "–"
-    if v >= 1e6:
-        return f"{v / 1e6:.2f} M"
-    if v >= 1e3:
-        return f"{v / 1e3:.0f} k"
-    return f"{v:.0f}"
+from bench_common import fmt_rate
 
 
 def fmt_falls_tracking(m: dict) -> str:

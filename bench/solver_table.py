@@ -64,7 +64,7 @@ ROOT = Path(__file__).resolve().parents[1]
 HERE = str(Path(__file__).resolve().parent)  # bench/: sys.path[0] when run as a script, not when a test loads it
 if HERE not in sys.path:
     sys.path.insert(0, HERE)
-from bench_common import commit, device_name, run_logged  # noqa: E402
+from bench_common import commit, device_name, fmt_rate, run_logged  # noqa: E402
 
 DEFAULT_SETTINGS = "100:8,4:5,2:4,1:5"
 PROG = "solver_table"
@@ -302,16 +302,6 @@ def _steps_per_env() -> int:
 # ------------------------------------------------------------------ report
 
 
-def _fmt_rate(v) -> str:
-    if v is None:
-        return "–"
-    if v >= 1e6:
-        return f"{v / 1e6:.2f} M"
-    if v >= 1e3:
-        return f"{v / 1e3:.0f} k"
-    return f"{v}" if isinstance(v, int) else f"{v:.1f}"
-
-
 def _cell(row: dict, key: str, fmt) -> str:
     if key in row.get("skipped", {}):
         return f"skipped ({row['skipped'][key]})"
@@ -335,7 +325,7 @@ def _walk_cell(w: dict) -> str:
             parts.append(f"on {e['on']}: {100 * e['fall_rate']:.2f} % falls, {track} m/s")
         elif e:
             parts.append(f"on {e['on']}: error")
-    steps = f"{_fmt_rate(w.get('env_steps', 0))} env steps" + ("" if w.get("reached_budget", True) else " (capped)")
+    steps = f"{fmt_rate(w.get('env_steps', 0))} env steps" + ("" if w.get("reached_budget", True) else " (capped)")
     return f"{'; '.join(parts)} ({steps})"
 
 
@@ -366,8 +356,8 @@ def markdown(report: dict) -> str:
             if key in row.get("skipped", {}) or key in row.get("errors", {}):
                 cells.append(_cell(row, key, str))
             else:
-                cells.append(_fmt_rate(raw.get(str(n), {}).get("steps_per_s")))
-        cells.append(_cell(row, "iteration", lambda v: _fmt_rate(v["train_steps_per_s"])))
+                cells.append(fmt_rate(raw.get(str(n), {}).get("steps_per_s")))
+        cells.append(_cell(row, "iteration", lambda v: fmt_rate(v["train_steps_per_s"])))
         ratio = row.get("iteration", {}).get("train_steps_per_s"), raw.get(str(it_envs), {}).get("steps_per_s")
         cells.append(f"{ratio[0] / ratio[1]:.2f}" if all(ratio) else "–")
         cells.append(_cell(row, "consistency", lambda c: f"{c['worst_err_over_tol']:.3g} ({c['worst_field']})"
@@ -390,7 +380,7 @@ def markdown(report: dict) -> str:
     if walk:
         t = c["train"]
         lines.append(f"Flat walk: `rma train` {t['spec']} from scratch, {t['iterations']} iterations "
-                     f"({_fmt_rate(t['env_steps'])} env steps) per setting at {it_envs} envs, then `rma eval` "
+                     f"({fmt_rate(t['env_steps'])} env steps) per setting at {it_envs} envs, then `rma eval` "
                      f"{c['eval_envs']} robots x {c['eval_seconds']} s on MJX at its own setting and at "
                      f"{report['rows'][0]['setting']}.")
     return "\n".join(lines) + "\n"
