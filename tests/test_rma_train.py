@@ -98,6 +98,19 @@ def test_student_lowers_the_latent_error(spec_path, teacher, tmp_path):
     assert result["kind"] == "student" and result["num_envs"] == 2
 
 
+def test_a_students_own_settings_win_over_the_teachers_it_inherits(spec_path, teacher, tmp_path):
+    run = tmp_path / "student_own"
+    train(flags(spec_path, run, num_envs=4, iterations=1, phase="student", teacher=teacher),
+          ["env.history_len=7", "model.adaptation_channels=8"], quiet=True)
+    with open(os.path.join(run, "config.json")) as fh:
+        cfg = json.load(fh)
+    assert cfg["env"]["history_len"] == 7 and cfg["model"]["adaptation_channels"] == 8
+    assert cfg["model"]["actor_hidden"] == [64, 64]  # the teacher's network, not the default
+    student = checkpoint.load(os.path.join(run, "checkpoints", "latest.pt"))
+    model, obs_norm, _, phi = checkpoint.build_policy(student, "cpu")
+    assert StudentPolicy(obs_norm, phi, model)(torch.zeros(2, 7, student["obs_dim"])).shape == (2, 12)
+
+
 def test_resume_continues_iterations_optimizer_and_normalizer(spec_path, teacher):
     first = checkpoint.load(os.path.join(teacher, "checkpoints", "latest.pt"))
     assert first["iteration"] == 2

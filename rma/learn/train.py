@@ -37,6 +37,11 @@ _FLAGS = ("backend", "spec", "phase", "teacher", "init_from", "num_envs", "itera
           "save_interval")
 
 
+# What a student sets itself over the teacher's config it inherits: its history, adaptation width, and the
+# env's training conditions (noise, curriculum); the teacher's networks and the rest stay the teacher's.
+STUDENT_OWN = ("env.", "model.adaptation_channels")
+
+
 def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> TrainConfig:
     """The run's :class:`TrainConfig`: the stored one when resuming, else defaults; then flags, then ``--set``.
 
@@ -172,6 +177,7 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
             teacher = ckpt if ckpt else checkpoint.load(cfg.teacher)
             inherited = from_dict(teacher["config"])
             cfg.model, cfg.env = inherited.model, inherited.env  # the base policy's networks and observations
+            apply_overrides(cfg, [o for o in overrides if o.split("=", 1)[0].strip().startswith(STUDENT_OWN)])
         warm = None
         if cfg.init_from and not resume:  # a resumed run already holds its own weights
             warm = checkpoint.load(cfg.init_from)
