@@ -5,9 +5,11 @@
 #                                        at solver setting it:ls (e.g. bench:plain:8192:1:5, Playground's)
 #   train:<spec>:<minutes>:<num_envs>    fresh or resumed teacher run in runs/<spec>-teacher (resume: put the
 #                                        tarball a previous call returned at runs/<spec>-teacher.tgz, carry "runs")
-#   train:<spec>:<minutes>:<num_envs>:<run>  the same, warm-started (--init-from runs/<run>) in runs/<spec>-warm-teacher
-#   student:<spec>:<minutes>:<num_envs>[:<run>]  student run in runs/<spec>-student from the latest.pt of the
-#                                        teacher run runs/<run> (default runs/<spec>-teacher)
+#   train:<spec>:<minutes>:<num_envs>:<src>  the same, warm-started (--init-from) in runs/<spec>-warm-teacher; <src>
+#                                        is a file of the tree (e.g. policies/a1_biped_walk.pt) or, under runs/, a
+#                                        run dir (its latest.pt) or a checkpoint file in one
+#   student:<spec>:<minutes>:<num_envs>[:<src>]  student run in runs/<spec>-student from the teacher <src> (as
+#                                        above; default the run runs/<spec>-teacher)
 #   peer:<spec>:<minutes>:<num_envs>     bench/brax_peer.py (issue 17 §6): rma train for <minutes> (default 2) at
 #                                        <num_envs> (default 8192), then Brax PPO on our MJX env for the same env
 #                                        steps, both evaluated by one evaluator (rma eval's metrics) at 5 points and
@@ -18,7 +20,9 @@
 #                                        <minutes> <= 2 fits one call on an H100 (not measured yet)
 #   eval:<spec>:<phase>[/best][:<cmd>=<value>]  rma eval, 1024 robots x 20 s, JSON into $OUT; the phase names the
 #                                        run dir runs/<spec>-<phase> (teacher, student, warm-teacher), its latest.pt
-#                                        or with /best its best.pt (rma.learn.best); a command pins it
+#                                        or with /best its best.pt (rma.learn.best); a command pins it.  A phase
+#                                        that is a .pt file of the tree (e.g. policies/stairs_teacher.pt) is evaluated
+#                                        itself (JSON eval_<spec>_<file stem>...)
 #   solvers:<envs>[:<train minutes>]     bench/solver_table.py, the MJX solver-setting table (issue 17 §5): raw
 #                                        mjx.step at each of <envs> (comma-separated, e.g. 4096,8192), whole
 #                                        iterations, consistency vs MuJoCo C, non-finite steps per M, for the
@@ -46,6 +50,9 @@ RMA="python3 -m rma"
 # A run dir travels back as one tarball under the 16 MiB file limit: config, metrics, TensorBoard and the latest
 # checkpoint only (the numbered checkpoints stay on the machine).
 pack() { tar czf "$2" --exclude="$1/checkpoints/model_*.pt" "$1"; }
+# A checkpoint source (warm start, teacher): a file of the tree as it is, else runs/<src> (a run dir's latest.pt).
+source_ckpt() { if [ -f "$1" ]; then echo "$1"; elif [ -d "runs/$1" ]; then echo "runs/$1/checkpoints/latest.pt";
+  else echo "runs/$1"; fi; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/device.txt"
 echo "commit ${COMMIT:-unknown}" | tee -a "$OUT/device.txt"
 run_step() {
@@ -63,9 +70,9 @@ run_step() {
       if [ -f "$rd.tgz" ]; then tar xzf "$rd.tgz"; fi
       if [ -d "$rd" ]; then args=(--resume "$rd");
       elif [ "$kind" = train ]; then args=(--backend mjx --spec "specs/${spec}.yaml" --run-dir "$rd" --num-envs "${b:-4096}"
-        ${c:+--init-from "runs/$c"});
+        ${c:+--init-from "$(source_ckpt "$c")"});
       else args=(--backend mjx --spec "specs/${spec}.yaml" --phase student --num-envs "${b:-4096}" \
-        --teacher "runs/${c:-${spec}-teacher}/checkpoints/latest.pt" --run-dir "$rd"); fi
+        --teacher "$(source_ckpt "${c:-${spec}-teacher}")" --run-dir "$rd"); fi
       # shellcheck disable=SC2086  # $EXTRA: extra trainer flags, e.g. EXTRA="--set ppo.learning_rate=3e-4"
       timeout "$(python3 -c "print(int(${mins} * 60 + 90))")" $RMA train "${args[@]}" ${EXTRA:-} --iterations 100000 \
         --max-minutes "$mins" --quiet 2>&1 | grep -v warp | tail -40
@@ -86,9 +93,13 @@ run_step() {
       if [ -d "runs/peer/${spec}-rma" ]; then pack "runs/peer/${spec}-rma" "$OUT/${spec}-rma.tgz"; fi
       tar czf "$OUT/peer.tgz" -C "$OUT" peer && rm -rf "$OUT/peer" ;;
     eval)
-      local phase="${a%%/*}" ckpt=latest tag=""
-      if [[ "$a" == */* ]]; then ckpt="${a#*/}"; tag="-$ckpt"; fi
-      timeout 120 $RMA eval --checkpoint "runs/${spec}-${phase}/checkpoints/${ckpt}.pt" --backend mjx \
+      local phase="${a%%/*}" ckpt=latest tag="" path
+      if [[ "$a" == *.pt ]]; then path="$a"; phase="$(basename "$a" .pt)";
+      else
+        if [[ "$a" == */* ]]; then ckpt="${a#*/}"; tag="-$ckpt"; fi
+        path="runs/${spec}-${phase}/checkpoints/${ckpt}.pt"
+      fi
+      timeout 120 $RMA eval --checkpoint "$path" --backend mjx \
         --spec "specs/${spec}.yaml" --num-envs 1024 --seconds 20 ${b:+--command "$b"} \
         --json "$OUT/eval_${spec}_${phase}${tag}${b:+_${b/=/-}}.json" 2>&1 | grep -v warp | tail -30 ;;
   esac

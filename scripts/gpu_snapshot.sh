@@ -24,3 +24,14 @@ if [ -d runs ]; then cp -rn runs /tmp/tree/; fi  # committed run dirs travel in 
 cd /tmp/tree && env COMMIT=$short OUT="\$OUT" "\$@" bash scripts/gpu_session.sh
 RUN
 du -sh .gpu/tree.tar; echo "snapshot of $short in .gpu/"
+# The device call copies the tracked and untracked-not-ignored files plus the carry, 64 MiB in all: say so before
+# the call is refused.
+tree_bytes="$( { git ls-files -z; git ls-files -z --others --exclude-standard; } | xargs -0 stat -c %s 2>/dev/null \
+  | awk '{s += $1} END {print s + 0}')"
+carry_bytes="$(du -sbc .whl .whl_src .gpu 2>/dev/null | tail -1 | cut -f1)"
+total_mib=$(( (tree_bytes + carry_bytes) / 1048576 ))
+echo "device call: ${total_mib} MiB of 64 (tree $(( tree_bytes / 1048576 )), .whl .whl_src .gpu $(( carry_bytes / 1048576 )))"
+if [ "$total_mib" -ge 64 ]; then
+  echo "gpu_snapshot: over the 64 MiB a device call takes; move large tracked files (docs/*.gif, checkpoints) aside" >&2
+  exit 1
+fi

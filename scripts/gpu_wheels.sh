@@ -25,8 +25,10 @@ if [ "${1:-}" = peer ]; then
   du -sh .whl_peer
   exit 0
 fi
-mkdir -p .whl
-for pkg in mujoco==4.0.1 mujoco-core==4.0.1 mujoco-studio==4.0.1 mujoco-mjx==3.17.0 glfw pyopengl trimesh; do
+rm -rf .whl && mkdir -p .whl
+# mujoco-studio (8.7 MB, the viewer; mujoco requires it but never imports it) stays behind: the call's carry is
+# 64 MiB in all, the tracked tree included.
+for pkg in mujoco==4.0.1 mujoco-core==4.0.1 mujoco-mjx==3.17.0 glfw pyopengl trimesh; do
   "$PY" -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp "${plat[@]}" -d .whl "$pkg"
 done
 data="$("$PY" -c 'import pybullet_data; print(pybullet_data.getDataPath())')"
