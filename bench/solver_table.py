@@ -142,6 +142,9 @@ def raw_throughput(spec, setting: tuple[int, int], num_envs: int, steps: int, re
             jnp, jnp.zeros((1, 12)), d.qpos[lay.qpos_idx][None], d.qvel[lay.qvel_idx][None], q0,
             spec.control, f[None])[0])(start.data, start.env_factors)
         data0 = start.data.replace(ctrl=start.data.ctrl.at[:, lay.act_idx].set(tau0))
+    # committed to the device, as the step's outputs are: an uncommitted start state compiled the step a second
+    # time (the first warm-up call on it, the second on the committed state it returned)
+    data0 = jax.device_put(data0, device)
     dec = int(spec.control.decimation)
 
     def env_step(m, d):

@@ -73,30 +73,17 @@ def test_a_spec_made_by_hand_is_checked_when_compiled(parses):
     assert compiled.source == rewardspec.compile(spec, "torch").source
 
 
-def test_the_fused_mjx_env_holds_one_task_over_one_jax_target(tmp_path, monkeypatch):
+def test_the_fused_mjx_env_holds_one_task_over_one_jax_target(mjx_held_pit):
     """MJX compiles the JAX target once, into the one Task that env and driver share; a held command holds."""
     import torch
-    import yaml
 
-    from rewardspec.dsl.compiler import Compiled
-    from rma.collect.build import load_spec, make_env
-    from rma.config import EnvConfig
-    from tests.test_rma_env import STAND
+    from tests.shared_mjx import HELD_VEL_X
 
-    path = tmp_path / "stand.yaml"  # vel_x redrawn every policy step: only a held range keeps it
-    path.write_text(yaml.safe_dump({**STAND, "commands": {"vel_x": {"range": [0.5, 1.5], "resample_s": 0.001}}}))
-    spec, compiled = load_spec(str(path))
-    targets, init = [], Compiled.__init__
-
-    def counting(self, spec, target, *args):
-        targets.append(target)
-        init(self, spec, target, *args)
-
-    monkeypatch.setattr(Compiled, "__init__", counting)
-    env = make_env("mjx", spec, compiled, 2, 0, "cpu", EnvConfig(), fused=True)
+    # the session's fused env (tests/shared_mjx.py): vel_x redrawn every policy step, held before its first reset;
+    # targets: every Compiled that make_env made while building it
+    env, targets = mjx_held_pit
     assert targets == ["jax"] and env.driver.task is env.task and env.task.compiled.target == "jax"
-    env.hold_command("vel_x", 0.7)
     env.reset()
-    assert torch.all(env.commands[:, 0] == 0.7)
-    env.step(torch.zeros(2, 12))  # a resample inside the fused program draws from the held range
-    assert torch.all(env.commands[:, 0] == 0.7)
+    assert torch.all(env.commands[:, 0] == HELD_VEL_X)
+    env.step(torch.zeros(env.num_envs, 12))  # a resample inside the fused program draws from the held range
+    assert torch.all(env.commands[:, 0] == HELD_VEL_X)

@@ -376,7 +376,7 @@ def test_jax_reset_draws_fresh_envs_in_jit(backend):
     st = backend.env_state
     mask = jnp.array([True, False, True, False])
     new = reset_fn(st, mask, jnp.zeros(N))
-    obs = backend.core.observe(new)
+    obs = backend._jit_observe(new)  # the backend's compiled observe (op by op, it compiles a program per op)
     np.testing.assert_allclose(np.asarray(obs["base_pos"])[[0, 2], 2], a1.standing_height(backend.spec.init), atol=1e-6)
     np.testing.assert_array_equal(np.asarray(new.data.qpos)[[1, 3]], np.asarray(st.data.qpos)[[1, 3]])
     assert not np.allclose(np.asarray(new.env_factors)[[0, 2]], np.asarray(st.env_factors)[[0, 2]])

@@ -44,7 +44,7 @@ def test_reset_spawns_on_the_given_rings(pit):
     np.testing.assert_array_equal(np.asarray(pit.state()["terrain_level"]), [0, 5, 7, 2])
     # the in-jit reset (jax.random) spawns on float32 rings, the task layer's type
     new = jax.jit(pit.functional()[0])(pit.env_state, jnp.ones(N, bool), jnp.array([0.0, 3.0, 7.0, 10.0]))
-    np.testing.assert_array_equal(np.asarray(pit.core.observe(new)["terrain_level"]), [0, 3, 7, 10])
+    np.testing.assert_array_equal(np.asarray(pit._jit_observe(new)["terrain_level"]), [0, 3, 7, 10])
     x, y = np.asarray(new.data.qpos[:, 0]), np.asarray(new.data.qpos[:, 1])
     np.testing.assert_array_equal(terrain_geometry.level_at(np, x, y, PIT), [0, 3, 7, 10])
 

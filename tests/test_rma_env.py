@@ -135,18 +135,20 @@ def test_episode_stats_definitions():
     assert m["episode_length_s"] == pytest.approx(0.2) and m["reward_terms"] == {"a": 1.5}
 
 
-def test_fused_mjx_path_respawns_only_the_fallen(tmp_path):
+def test_fused_mjx_path_respawns_only_the_fallen(mjx_twins):
     """The GPU path (one jitted step with auto-reset by mask, no host sync) exercised with MJX on the CPU."""
-    spec, compiled = load_spec(write_spec(tmp_path / "stand.yaml"))
-    env = make_env("mjx", spec, compiled, 16, 0, "cpu", EnvConfig(), fused=True)
+    env, _ = mjx_twins  # the session's fused env (tests/shared_mjx.py): this spec, 0.2 s (10-step) episodes
+    assert env.fused
+    n = env.num_envs
     env.reset()
+    env.stats.reset()
     for _ in range(3):
-        env.step(torch.zeros(16, 12))
+        env.step(torch.zeros(n, 12))
     lying = torch.tensor([[0.0, 0.0, 0.08]])
     env.backend.set_root_state(lying, torch.tensor([[0.7071, 0.7071, 0.0, 0.0]]), torch.zeros(1, 3),
                                torch.zeros(1, 3), env_ids=[1])
     env.driver.adopt_backend_state()  # the fused driver owns its state: take the edit over
-    step = env.step(torch.zeros(16, 12))
+    step = env.step(torch.zeros(n, 12))
     assert step.dones.nonzero().flatten().tolist() == [1]
     assert env.episode_length[:3].tolist() == [4, 0, 4]
     assert float(env.state["base_height"][1]) > 0.2  # env 1 stands again at its spawn

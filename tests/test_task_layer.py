@@ -11,14 +11,13 @@ import yaml
 from rewardspec.state import GAIT_FIELDS
 from rma.collect.build import load_spec, make_env
 from rma.collect.collector import FusedCollector, StepwiseCollector, make_collector
-from rma.collect.env import RMAEnv, make_task
+from rma.collect.env import make_task
 from rma.collect.fused import jax_policy_params, policy_forward
 from rma.config import EnvConfig, ModelConfig
 from rma.learn.models import ActorCritic
 from rma.learn.normalizer import RunningNormalizer
+from tests.shared_mjx import N
 from tests.test_rma_env import STAND
-
-N = 8
 
 
 def _spec(tmp_path, name="stand", **changes):
@@ -47,15 +46,22 @@ def jax_uniform_source(seed, num_envs: int, num_uniforms: int, device, acting: b
     return draw
 
 
-@pytest.fixture(scope="module")
-def twins(tmp_path_factory):
-    """A fused and a step-by-step env over MJX on the CPU, same seed, same draws (short episodes: time-outs)."""
-    from rewardspec.backends.mjx.backend import MjxBackend
+@pytest.fixture
+def twins(mjx_twins):
+    """A fused and a step-by-step env over MJX on the CPU, same seed, same draws (short episodes: time-outs);
+    the session's (``tests/shared_mjx.py``), so their programs are compiled once."""
+    return mjx_twins
 
-    spec, compiled = _spec(tmp_path_factory.mktemp("twins"), episode_s=0.2)
-    fused = RMAEnv(MjxBackend(spec, N, 0, "cpu", sampler="jax"), compiled, EnvConfig(), "cpu", 0, fused=True)
-    stepwise = RMAEnv(MjxBackend(spec, N, 0, "cpu", sampler="jax"), compiled, EnvConfig(), "cpu", 0, fused=False)
-    return fused, stepwise
+
+def _same_start(twins, seed: int) -> None:
+    """Both twins from one engine state and the fused driver's key at ``seed``: the session's other tests step
+    the fused env alone, and a reset draws from each env's own key in that state."""
+    fused, stepwise = twins
+    jax = fused.driver.jax
+    stepwise.backend.env_state = jax.tree_util.tree_map(jax.numpy.copy, fused.backend.env_state)
+    stepwise.driver.engine.invalidate()
+    # placed on the device as the driver's own key is: an uncommitted key would compile the programs anew
+    fused.driver._key = jax.device_put(jax.random.PRNGKey(seed), fused.backend.device)
 
 
 def _close(a, b, what):
@@ -64,6 +70,7 @@ def _close(a, b, what):
 
 def test_fused_step_equals_stepwise_on_mjx_cpu(twins):
     fused, stepwise = twins
+    _same_start(twins, 0)
     stepwise.driver.uniform = jax_uniform_source(0, N, stepwise.task.num_uniforms, "cpu")
     for env in twins:
         env.stats.reset()
@@ -105,7 +112,7 @@ def test_fused_rollout_replays_step_by_step(twins):
     model, norm_o, norm_f = _teacher(fused)
     collector = make_collector(fused, model, norm_o, norm_f, 6)
     assert isinstance(collector, FusedCollector)
-    fused.driver._key = fused.driver.jax.random.PRNGKey(5)
+    _same_start(twins, 5)
     collector.obs, collector.factors = fused.reset()
     # the reset draws once without an action split: replay that draw with a plain source, then switch
     stepwise.driver.uniform = jax_uniform_source(5, N, stepwise.task.num_uniforms, "cpu")
@@ -250,16 +257,16 @@ def test_a_spec_with_pushes_changes_the_base_velocity_on_every_backend(tmp_path,
     episode the trunk's world xy velocity is set to U(+-push_vel) before the physics, on every backend."""
     pushed, plain = (_spec(tmp_path, name=f"push{v}", randomization={"push_interval_s": 0.04, "push_vel": v})
                      for v in (1.0, 0.0))
-    envs = [make_env(backend, spec, compiled, 2, 0, "cpu", EnvConfig(), fused=False) for spec, compiled in (pushed,
+    envs = [make_env(backend, spec, compiled, N, 0, "cpu", EnvConfig(), fused=False) for spec, compiled in (pushed,
                                                                                                             plain)]
     assert envs[0].task.push_steps == 2.0 and envs[1].task.push_steps == 0.0
     assert envs[0].task.num_uniforms == envs[1].task.num_uniforms + 2  # the push's own draws, only when it pushes
     for env in envs:
         k = env.task.num_uniforms
-        env.driver.uniform = lambda k=k: torch.full((2, k), 0.9)  # kick = (2 * 0.9 - 1) * push_vel = 0.8 m/s
+        env.driver.uniform = lambda k=k: torch.full((N, k), 0.9)  # kick = (2 * 0.9 - 1) * push_vel = 0.8 m/s
         env.reset()
     for t in range(3):  # the step that starts at episode length 2 is pushed; the first two are not
-        v = [_world_vel(env)[:, :2] for env in envs if env.step(torch.zeros(2, 12)) is not None]
+        v = [_world_vel(env)[:, :2] for env in envs if env.step(torch.zeros(N, 12)) is not None]
         if t < 2:
             _close(v[0], v[1], f"step {t}: no push yet")
         else:
@@ -291,15 +298,15 @@ def _check_exploded_step(env, step, which: int) -> None:
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_an_exploded_env_ends_its_episode_without_bootstrap_and_is_counted_once(tmp_path, backend):
     spec, compiled = _spec(tmp_path)
-    env = make_env(backend, spec, compiled, 3, 0, "cpu", EnvConfig(), fused=False)
+    env = make_env(backend, spec, compiled, N, 0, "cpu", EnvConfig(), fused=False)
     env.reset()
-    env.step(torch.zeros(3, 12))
+    env.step(torch.zeros(N, 12))
     env.stats.reset()
     env.read_nonfinite()
     _explode(env, 1)
-    _check_exploded_step(env, env.step(torch.full((3, 12), float("nan"))), 1)  # NaN actions alone do not explode
+    _check_exploded_step(env, env.step(torch.full((N, 12), float("nan"))), 1)  # NaN actions alone do not explode
     for _ in range(2):
-        env.step(torch.zeros(3, 12))
+        env.step(torch.zeros(N, 12))
     m = env.stats.read(env.dt, True)
     assert (m["episodes"], m["nonfinite_ends"], m["falls"], m["time_outs"]) == (1, 1, 0, 0)
     counts = env.read_nonfinite()
