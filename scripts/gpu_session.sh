@@ -10,6 +10,9 @@
 #                                        run dir (its latest.pt) or a checkpoint file in one
 #   student:<spec>:<minutes>:<num_envs>[:<src>]  student run in runs/<spec>-student from the teacher <src> (as
 #                                        above; default the run runs/<spec>-teacher)
+#                                        A train or student run dir that exists with checkpoints/latest.pt is resumed;
+#                                        one committed without it (metrics only) is left alone and the step writes
+#                                        <dir>-2 (then -3, ...): evaluate it as eval:<spec>:warm-teacher-2 etc.
 #   peer:<spec>:<minutes>:<num_envs>     bench/brax_peer.py (issue 17 §6): rma train for <minutes> (default 2) at
 #                                        <num_envs> (default 8192), then Brax PPO on our MJX env for the same env
 #                                        steps, both evaluated by one evaluator (rma eval's metrics) at 5 points and
@@ -68,6 +71,9 @@ run_step() {
       mins="${a:-5}"; rd="runs/${spec}-student"
       if [ "$kind" = train ]; then rd="runs/${spec}-${c:+warm-}teacher"; fi
       if [ -f "$rd.tgz" ]; then tar xzf "$rd.tgz"; fi
+      # A committed run without its checkpoint (metrics only) cannot resume: the step starts runs/<dir>-2 (-3, ...)
+      local n=2 base="$rd"
+      while [ -d "$rd" ] && [ ! -f "$rd/checkpoints/latest.pt" ]; do rd="$base-$n"; n=$((n + 1)); done
       if [ -d "$rd" ]; then args=(--resume "$rd");
       elif [ "$kind" = train ]; then args=(--backend mjx --spec "specs/${spec}.yaml" --run-dir "$rd" --num-envs "${b:-4096}"
         ${c:+--init-from "$(source_ckpt "$c")"});
