@@ -1,10 +1,9 @@
 """Write a checkpoint's policy without its training state: ``python scripts/policy_file.py SRC DST``.
 
-SRC is a checkpoint file or a run directory (its ``checkpoints/latest.pt``).  DST keeps the networks, the
-normalisers and the metadata that ``rma eval``, ``rma play``, ``rma export``, ``--init-from`` and
-``--teacher`` read, and drops the optimiser state and the best-checkpoint score (``TRAINING_STATE``): about a
-third of the size, which is how the files under ``policies/`` and the warm starts a GPU call carries are kept.
-A file so written cannot be resumed (``--resume`` needs the run directory's own ``latest.pt``).
+SRC is a checkpoint file or a run directory (its ``checkpoints/latest.pt``); DST is what
+:func:`rma.learn.checkpoint.policy_only` keeps: everything ``rma eval``, ``rma play``, ``rma export``,
+``--init-from`` and ``--teacher`` read, about a third of the size.  That is how the files under ``policies/``
+and the warm starts a GPU call carries are made.  DST cannot be resumed.
 """
 
 from __future__ import annotations
@@ -14,8 +13,6 @@ import sys
 from rma.errors import RMAError
 from rma.learn import checkpoint
 
-TRAINING_STATE = ("optimizer", "best")  # what only --resume reads
-
 
 def main(argv: list[str]) -> int:
     if len(argv) != 2:
@@ -23,9 +20,7 @@ def main(argv: list[str]) -> int:
         return 2
     src, dst = argv
     try:
-        payload = checkpoint.load(src)
-        for key in (*TRAINING_STATE, "format", "version", "tensors_sha256"):  # save() writes the last three
-            payload.pop(key, None)
+        payload = checkpoint.policy_only(checkpoint.load(src))
         checkpoint.save(dst, payload)
     except (RMAError, OSError) as exc:
         print(f"policy_file: {exc}", file=sys.stderr)

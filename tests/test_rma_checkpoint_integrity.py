@@ -125,3 +125,17 @@ def test_eval_refuses_another_spec_before_building_an_env(tmp_path, other_spec):
     checkpoint.save(path, payload(spec_sha256=checkpoint.spec_hash(rewardspec.load(PLAIN))))
     with pytest.raises(RMAError, match=r"--spec .*other\.yaml: the spec \(sha256 [0-9a-f]{12}\) is not the one"):
         prepare(path, "torch_mujoco", other_spec, 2, "cpu", 0)
+
+
+def test_a_policy_file_keeps_the_weights_and_drops_only_the_training_state(tmp_path):
+    src, dst = str(tmp_path / "latest.pt"), str(tmp_path / "policy.pt")
+    checkpoint.save(src, {**payload(), "best": {"metric": "episode_reward", "value": 1.0, "iteration": 3}})
+    full = checkpoint.load(src)
+    checkpoint.save(dst, checkpoint.policy_only(full))
+    slim = checkpoint.load(dst)  # a valid checkpoint: format, version and a fresh digest written by save()
+    assert set(full) - set(slim) == set(checkpoint.TRAINING_STATE)
+    for key in checkpoint.NETWORK_KEYS:
+        for name, value in (full.get(key) or {}).items():
+            assert torch.equal(slim[key][name], value), (key, name)
+    assert slim["config"] == full["config"] and slim["obs_layout"] == full["obs_layout"]
+    assert os.path.getsize(dst) < os.path.getsize(src)

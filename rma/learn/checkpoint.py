@@ -117,6 +117,19 @@ def save(path: str, payload: dict) -> None:
     atomic_write(path, write)
 
 
+TRAINING_STATE = ("optimizer", "best")  # what only ``--resume`` reads (the optimiser, the best-checkpoint score)
+
+
+def policy_only(ckpt: dict) -> dict:
+    """``ckpt`` without its training state (:data:`TRAINING_STATE`) and its file markers, ready for :func:`save`.
+
+    What is kept (networks, normalisers, spec hash, observation layout, config) is all that eval, play, export,
+    ``--init-from`` and ``--teacher`` read; the file is about a third of a resumable one and cannot be resumed.
+    """
+    dropped = (*TRAINING_STATE, "format", "version", "tensors_sha256")  # save() writes the last three anew
+    return {k: v for k, v in ckpt.items() if k not in dropped}
+
+
 def spec_hash(spec) -> str:
     """SHA-256 (hex) of a checked spec's normalised content: every section after ``extends`` was merged (so the
     whole chain counts), expressions as the checker reads them; file names, positions and notes left out."""
