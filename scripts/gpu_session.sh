@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # One device call of GPU work (H100/H200): install the carried wheels (made by scripts/gpu_wheels.sh), then run
 # the steps named in $STEPS, each under its own time limit, everything into $OUT.  Steps (colon-separated fields):
-#   bench:<spec>:<num_envs>[:<it>:<ls>]   python -m rma.inspect.bench (backend / env / collect / train steps/s), optionally
+#   bench:<spec>:<num_envs>[:<it>:<ls>]   python -m rma.inspect.bench --student (backend / env / collect / train / student
+#                                        steps/s, side by side), optionally
 #                                        at solver setting it:ls (e.g. bench:plain:8192:1:5, Playground's)
 #   train:<spec>:<minutes>:<num_envs>    fresh or resumed teacher run in runs/<spec>-teacher (resume: put the
 #                                        tarball a previous call returned at runs/<spec>-teacher.tgz, carry "runs")
@@ -64,8 +65,8 @@ run_step() {
   echo "=== $step $(date -u +%FT%TZ)"
   case "$kind" in
     bench)
-      timeout 170 python3 -m rma.inspect.bench --backend mjx --spec "specs/${spec}.yaml" --num-envs "${a:-8192}" --steps 50 \
-        --iterations 3 ${b:+--solver "$b"} --json "$OUT/bench_${spec}_${a:-8192}_${b/:/-}.json" 2>&1 \
+      timeout 240 python3 -m rma.inspect.bench --backend mjx --spec "specs/${spec}.yaml" --num-envs "${a:-8192}" --steps 50 \
+        --iterations 3 --student ${b:+--solver "$b"} --json "$OUT/bench_${spec}_${a:-8192}_${b/:/-}.json" 2>&1 \
         | grep -v warp | tee "$OUT/bench_${spec}_${a:-8192}_${b/:/-}.log" ;;
     train|student)
       mins="${a:-5}"; rd="runs/${spec}-student"

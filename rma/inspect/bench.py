@@ -10,7 +10,10 @@ Prints (and with ``--json`` writes) env steps/s of
   on MJX on an accelerator one fused JAX call per step);
 * ``collect``: the teacher's PPO rollouts without the update (on MJX on an accelerator, one JAX
   program per rollout with the policy inside);
-* ``train``: whole teacher iterations (collection and PPO update) as ``rma train`` runs them,
+* ``train``: whole teacher iterations (collection and PPO update) as ``rma train`` runs them;
+* ``student`` (with ``--student``): whole student iterations (student-driven steps with the history, one
+  regression step each) as ``rma train --phase student`` runs them, from the untrained teacher above on an env of
+  the same size (the speed does not depend on the weights), and its ratio to ``train``,
 
 and their ratios to ``backend``.  Each phase is warmed up first (JIT compiles excluded, and
 reported as ``first_iteration_s``) and timed to a device synchronisation.
@@ -42,8 +45,8 @@ def _sync(env) -> None:
 
 
 def bench(backend: str, spec_path: str, num_envs: int, steps: int, iterations: int, device: str,
-          overrides: list[str], solver: str = "") -> dict:
-    """Measure the four loops; returns a dict of steps/s and ratios.
+          overrides: list[str], solver: str = "", student: bool = False) -> dict:
+    """Measure the four loops (five with ``student``); returns a dict of steps/s and ratios.
 
     ``solver`` ``"ITER:LS"`` replaces the spec's ``control.solver_iterations`` / ``ls_iterations``.
     """
@@ -71,14 +74,14 @@ def bench(backend: str, spec_path: str, num_envs: int, steps: int, iterations: i
     if env.device.type == "cuda":
         out["card"] = torch.cuda.get_device_name(env.device)
 
-    def timed(fn, n):
+    def timed(fn, n, on=env):
         fn()  # warm-up (JIT)
         fn()
-        _sync(env)
+        _sync(on)
         t0 = time.perf_counter()
         for _ in range(n):
             fn()
-        _sync(env)
+        _sync(on)
         return time.perf_counter() - t0
 
     def raw():
@@ -97,7 +100,30 @@ def bench(backend: str, spec_path: str, num_envs: int, steps: int, iterations: i
     out["train_steps_per_s"] = per_iter * iterations / timed(runner.train_iteration, iterations)
     for phase in ("env", "collect", "train"):
         out[f"{phase}_over_backend"] = out[f"{phase}_steps_per_s"] / out["backend_steps_per_s"]
+    if student:
+        out.update(_student(cfg, spec, compiled, runner, timed, iterations))
+        out["student_over_train"] = out["student_train_steps_per_s"] / out["train_steps_per_s"]
     return out
+
+
+def _student(cfg: TrainConfig, spec, compiled, teacher_runner, timed, iterations: int) -> dict:
+    """Whole student iterations from ``teacher_runner``'s (untrained) networks, on an env with the history."""
+    from rma.config import to_dict
+    from rma.learn.student import StudentRunner
+
+    env = teacher_runner.env
+    teacher = {"kind": "teacher", "iteration": 0, "config": to_dict(cfg), "obs_dim": env.obs_dim,
+               "factor_dim": env.factor_dim, "num_actions": NUM_JOINTS, "commands": env.command_names,
+               **teacher_runner.payload()}
+    student_env = make_env(cfg.backend, spec, compiled, cfg.num_envs, cfg.seed, cfg.device, cfg.env,
+                           history_len=cfg.env.history_len)
+    runner = StudentRunner(cfg, student_env, Dist(), RunLogger("", enabled=False), time.time(), teacher)
+    per_iter = cfg.num_envs * cfg.student.num_steps_per_env
+    t0 = time.perf_counter()
+    runner.train_iteration()
+    first = time.perf_counter() - t0
+    rate = per_iter * iterations / timed(runner.train_iteration, iterations, on=student_env)
+    return {"student_first_iteration_s": first, "student_train_steps_per_s": rate}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -111,11 +137,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default="")
     p.add_argument("--set", action="append", default=[])
     p.add_argument("--solver", default="", help="ITER:LS, replaces the spec's control solver setting (e.g. 1:5)")
+    p.add_argument("--student", action="store_true", help="also whole student iterations, and their ratio to train")
     p.add_argument("--json")
     args = p.parse_args(argv)
     try:
         result = bench(args.backend, args.spec, args.num_envs, args.steps, args.iterations,
-                       args.device or default_device(args.backend), args.set, args.solver)
+                       args.device or default_device(args.backend), args.set, args.solver, args.student)
     except RMAError as exc:
         print(f"rma.inspect.bench: error: {exc}", file=sys.stderr)
         return 2
