@@ -67,7 +67,7 @@ class StudentConfig:
     """Phase 2: regression of the adaptation module's z_hat to the teacher's z."""
 
     learning_rate: float = 1e-3
-    num_steps_per_env: int = 24  # env steps per iteration; one optimiser step per env step
+    num_steps_per_env: int = 24  # env steps collected per iteration (phi fixed); then one optimiser step per step
     max_grad_norm: float = 1.0
 
 

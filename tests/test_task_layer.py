@@ -12,7 +12,7 @@ from rewardspec.state import GAIT_FIELDS
 from rma.collect.build import load_spec, make_env
 from rma.collect.collector import FusedCollector, StepwiseCollector, make_collector
 from rma.collect.env import make_task
-from rma.collect.fused import jax_policy_params, policy_forward
+from rma.collect.jax_nets import jax_policy_params, policy_forward
 from rma.config import EnvConfig, ModelConfig
 from rma.learn.models import ActorCritic
 from rma.learn.normalizer import RunningNormalizer

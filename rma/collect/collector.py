@@ -21,7 +21,7 @@ import torch
 
 from rewardspec.task import StepOut
 from rma.collect.columns import Columns
-from rma.collect.fused import jax_policy_params
+from rma.collect.jax_nets import jax_policy_params
 
 
 @dataclass

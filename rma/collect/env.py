@@ -190,7 +190,7 @@ class RMAEnv:
     def rollout(self, params, num_steps: int, activation: str, clip: float) -> tuple[StepOut, dict]:
         """``num_steps`` policy steps with the teacher inside one program (the fused driver only), recorded.
 
-        ``params`` from :func:`rma.collect.fused.jax_policy_params`.  Returns ``(out, acted)`` of
+        ``params`` from :func:`rma.collect.jax_nets.jax_policy_params`.  Returns ``(out, acted)`` of
         :meth:`rma.collect.fused.FusedDriver.rollout`; :attr:`obs` and :meth:`factors` are then the last step's.
         (The observation history is not kept: the teacher, the one user, never reads it.)
         """
@@ -200,6 +200,27 @@ class RMAEnv:
         self.record(out)
         self._sync_task_views()
         return out, acted
+
+    def student_rollout(self, params, num_steps: int, strides: tuple[int, ...], activation: str, clip: float):
+        """``num_steps`` policy steps with the RMA student inside one program (the fused driver only), recorded.
+
+        ``params`` and ``strides`` as :meth:`rma.collect.fused.FusedDriver.student_rollout` takes them; the
+        observation history carries on from :attr:`history` and is :attr:`history` again afterwards.  Returns
+        ``(out, histories, factors)``: the steps ``(T, N, ...)`` and the raw ``(T, N, H, D)`` histories and
+        ``(T, N, F)`` env factors each action was taken from.
+        """
+        if not self.fused:
+            raise RMAError("RMAEnv.student_rollout: whole rollouts need the fused driver (MJX on an accelerator)")
+        if not self.history_len:
+            raise RMAError("RMAEnv.student_rollout: this env keeps no observation history (history_len 0)")
+        out, histories, factors, last = self.driver.student_rollout(params, self.history, num_steps, strides,
+                                                                    activation, clip)
+        self.obs = out.obs[-1]
+        h = self.history_len
+        self._ring[:, :h], self._ring[:, h:], self._head = last, last, h - 1  # the window is the ring's second half
+        self.record(out)
+        self._sync_task_views()
+        return out, histories, factors
 
     def record(self, out: StepOut) -> None:
         """Accumulate one step's ``(N, ...)`` (or a rollout's ``(T, N, ...)``) episode metrics and non-finite

@@ -9,7 +9,7 @@ host synchronisation).  The env-state carry is donated to the next call on accel
 
 :meth:`FusedDriver.rollout` goes further for PPO: ``num_steps`` policy steps under ``lax.scan``
 with the teacher's forward pass inside (weights from torch each iteration, see
-:func:`jax_policy_params`), returning one ``(T, N, K)`` buffer with what the PPO storage needs.
+:func:`rma.collect.jax_nets.jax_policy_params`), returning one ``(T, N, K)`` buffer with what the PPO storage needs.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import torch
 from rewardspec.task import StepOut, episode_reset, episode_step
 from rewardspec.task.engines import MjxEngine
 from rma.collect.columns import Columns, TaskView
+from rma.collect.jax_nets import adaptation_forward, mlp_forward, policy_forward
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -164,7 +165,8 @@ class FusedDriver:
     def rollout(self, params, num_steps: int, activation: str = "elu", clip: float = 1e30):
         """``num_steps`` policy steps with the teacher inside; returns torch views.
 
-        ``params`` from :func:`jax_policy_params`; ``activation`` and the normalisers' ``clip`` are static.
+        ``params`` from :func:`rma.collect.jax_nets.jax_policy_params`; ``activation`` and the normalisers'
+        ``clip`` are static.
         Returns ``(out, acted, last_obs, last_factors)``:
         ``out`` a :class:`StepOut` of ``(T, N, ...)`` views, ``acted`` a dict of ``actions``, ``log_prob``,
         ``value``, ``mu`` ``(T, N, ...)`` computed inside the program.
@@ -203,52 +205,51 @@ class FusedDriver:
         carry, (ys, counts) = jax.lax.scan(one, carry, None, length=num_steps)
         return carry, ys, counts
 
+    def student_rollout(self, params, history, num_steps: int, strides: tuple[int, ...], activation: str = "elu",
+                        clip: float = 1e30):
+        """``num_steps`` policy steps with the RMA student inside; returns torch views.
 
-def jax_policy_params(model, obs_norm, factor_norm) -> dict:
-    """The teacher's weights and normaliser statistics as JAX arrays (copied from torch by DLPack).
+        ``params``: :func:`rma.collect.jax_nets.jax_policy_params` with ``"adaptation"`` set to
+        :func:`rma.collect.jax_nets.jax_adaptation_params`'s weights (``strides`` its strides); ``history`` the
+        raw ``(N, H, D)`` observation history, oldest first.  Each step the student drives:
+        ``z_hat = phi(history)``, ``a = pi(x, z_hat)`` (the mean: the student does not explore); an ended
+        episode's history is emptied before its first observation enters, as :class:`rma.collect.env.RMAEnv`
+        does.  Returns ``(out, histories, factors, last_history)``: ``out`` a :class:`StepOut` of ``(T, N, ...)``
+        views, ``histories`` ``(T, N, H, D)`` and ``factors`` ``(T, N, F)`` (raw) that each action was taken
+        from, and the history after the last step.
+        """
+        static = (num_steps, strides, activation, clip)
+        fn = self._rollouts.get(("student", *static))
+        if fn is None:
+            fn = self.jax.jit(lambda c, p: self._student_rollout_fn(c, p, *static),
+                              donate_argnums=(0,) if self._donate else ())
+            self._rollouts[("student", *static)] = fn
+        own = self.jnp.array  # JAX-owned copies: the carry is donated, a torch-owned buffer cannot be
+        carry = (self._ep, self._key, own(self._jax(self._last_obs)), own(self._jax(self._factors)),
+                 own(self._jax(history)))
+        (self._ep, self._key, last_obs, last_factors, last_history), ys, counts, hists, facs = fn(carry, params)
+        self.backend.env_state = self._ep.engine
+        out, view, _ = self.columns.unpack(self._torch(ys), self._torch(counts))
+        self._view = TaskView(view.episode_length[-1], view.commands[-1])
+        self._last_obs, self._factors = self._torch(last_obs), self._torch(last_factors)
+        return out, self._torch(hists), self._torch(facs), self._torch(last_history)
 
-    Copies, because torch updates its parameters in place while a donated JAX program may still
-    hold the previous ones.
-    """
-    import jax
-    import jax.numpy as jnp
+    def _student_rollout_fn(self, carry, params, num_steps: int, strides, activation: str, clip: float):
+        jax, jnp = self.jax, self.jnp
 
-    def arr(t: torch.Tensor):
-        return jnp.array(jax.dlpack.from_dlpack(t.detach().float().contiguous()), copy=True)
+        def normalise(x, stats):
+            return jnp.clip((x - stats["mean"]) / stats["scale"], -clip, clip)
 
-    def layers(seq):
-        return [(arr(m.weight), arr(m.bias)) for m in seq if isinstance(m, torch.nn.Linear)]
+        def one(c, _):
+            ep, key, obs, factors, history = c
+            z_hat = adaptation_forward(jnp, params["adaptation"], normalise(history, params["obs"]), strides)
+            actions = mlp_forward(jnp, params["actor"], jnp.concatenate([normalise(obs, params["obs"]), z_hat], -1),
+                                  activation)  # the student drives pi with its own z_hat
+            ep, key, out = self._advance(ep, key, actions)
+            kept = jnp.where(out.done[:, None, None], 0.0, history)  # a new episode starts with an empty history
+            nxt = jnp.concatenate([kept[:, 1:], out.obs[:, None]], axis=1)  # newest last
+            rows, counts = self.columns.pack(jnp, out, ep), self.columns.pack_counts(jnp, out)
+            return (ep, key, out.obs, out.factors, nxt), (rows, counts, history, factors)
 
-    def stats(norm):
-        return {"mean": arr(norm.mean), "scale": arr(norm.var.sqrt() + norm.eps)}
-
-    return {"encoder": layers(model.encoder), "actor": layers(model.actor), "critic": layers(model.critic),
-            "std": arr(model.std.clamp_min(1e-3)), "obs": stats(obs_norm), "factors": stats(factor_norm)}
-
-
-def _activation(jnp, name: str):
-    import jax
-
-    return {"elu": jax.nn.elu, "relu": jax.nn.relu, "tanh": jnp.tanh,
-            "leaky_relu": lambda x: jax.nn.leaky_relu(x, 0.01)}[name]
-
-
-def mlp_forward(jnp, layers, x, activation: str):
-    """``torch.nn.Sequential`` of Linear + activation (none after the last), in JAX: ``x W^T + b``."""
-    act = _activation(jnp, activation)
-    for i, (w, b) in enumerate(layers):
-        x = x @ w.T + b
-        if i < len(layers) - 1:
-            x = act(x)
-    return x
-
-
-def policy_forward(jnp, params: dict, obs, factors, act: str, clip: float):
-    """The teacher on raw ``obs``/``factors``: normalise, ``z = mu(e)``, ``pi(x, z)`` mean and ``V(x, e)``."""
-    obs_n = jnp.clip((obs - params["obs"]["mean"]) / params["obs"]["scale"], -clip, clip)
-    fac_n = jnp.clip((factors - params["factors"]["mean"]) / params["factors"]["scale"], -clip, clip)
-    z = mlp_forward(jnp, params["encoder"], fac_n, act)
-    mean = mlp_forward(jnp, params["actor"], jnp.concatenate([obs_n, z], axis=-1), act)
-    value = mlp_forward(jnp, params["critic"], jnp.concatenate([obs_n, fac_n], axis=-1), act)[:, 0]
-    return mean, value
-
+        carry, (ys, counts, hists, facs) = jax.lax.scan(one, carry, None, length=num_steps)
+        return carry, ys, counts, hists, facs

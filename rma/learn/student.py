@@ -2,8 +2,10 @@
 
 Rollouts are driven by the student: the frozen base policy pi acts on
 ``(x_t, z_hat_t)`` (deterministic mean actions), so phi learns on the states
-its own estimates lead to (RMA's on-policy regression).  Each env step gives
-one batch of ``num_envs`` (history, z) pairs and one Adam step on
+its own estimates lead to (RMA's on-policy regression).  An iteration collects
+``num_steps_per_env`` steps with phi held fixed (:mod:`rma.collect.student_collector`:
+one JAX program on MJX on an accelerator, step by step elsewhere); each step's
+batch of ``num_envs`` (history, z) pairs then gives one Adam step on
 ``MSE(z_hat, z)``.  The student checkpoint holds the frozen teacher networks
 and phi; deployed, it needs only the observation history (see
 :class:`rma.learn.models.StudentPolicy`), never the env factors.
@@ -14,6 +16,7 @@ from __future__ import annotations
 import torch
 
 from rma.collect.env import RMAEnv
+from rma.collect.student_collector import make_student_collector
 from rma.config import TrainConfig
 from rma.errors import RMAError
 from rma.learn.checkpoint import build_policy
@@ -45,8 +48,8 @@ class StudentRunner(Loop):
         self.optimizer = torch.optim.Adam(self.adaptation.parameters(), lr=cfg.student.learning_rate)
         self.steps_per_env = cfg.student.num_steps_per_env
         self.teacher_path = teacher_path
-        self.obs: torch.Tensor | None = None
-        self.factors: torch.Tensor | None = None
+        self.collector = make_student_collector(env, self.model, self.obs_norm, self.factor_norm, self.adaptation,
+                                                self.steps_per_env, cfg.model.activation)
 
     def restore(self, ckpt: dict) -> None:
         """Continue from a student checkpoint (``--resume``)."""
@@ -61,31 +64,23 @@ class StudentRunner(Loop):
                 "optimizer": {"optimizer": self.optimizer.state_dict()}, "teacher": self.teacher_path}
 
     def train_iteration(self) -> dict:
-        """``num_steps_per_env`` student-driven steps, one regression step each; returns the metrics."""
+        """``num_steps_per_env`` student-driven steps, then one regression step per step's batch; the metrics."""
         env = self.env
-        if self.obs is None:
-            self.obs, self.factors = env.reset()
         env.stats.reset()
+        rollout = self.collector.collect()  # phi fixed while it drives
         loss_sum = torch.zeros((), device=self.device)
-        reward_sum = torch.zeros((), device=self.device)
-        for _ in range(self.steps_per_env):
+        for t in range(self.steps_per_env):
             with torch.no_grad():
-                z = self.model.latent(self.factor_norm(self.factors))  # teacher latent: the regression target
-                history = self.obs_norm(env.history)  # last history_len observations, newest = current
-            z_hat = self.adaptation(history)
+                z = self.model.latent(rollout.factors[t])  # teacher latent: the regression target
+            z_hat = self.adaptation(rollout.history[t])  # last history_len observations, newest = that step's
             loss = (z_hat - z).square().mean()  # MSE(z_hat, z)
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             _all_reduce_gradients(self.adaptation)
             torch.nn.utils.clip_grad_norm_(self.adaptation.parameters(), self.cfg.student.max_grad_norm)
             self.optimizer.step()
-            with torch.no_grad():
-                actions = self.model.action_mean(self.obs_norm(self.obs), z_hat.detach())  # student drives pi
-                step = env.step(actions)
             loss_sum += loss.detach()
-            reward_sum += step.rewards.sum()
-            self.obs, self.factors = step.obs, step.factors
         metrics = env.stats.read(env.dt, env.tracks, running=env.running_episodes())
         metrics["latent_mse"] = float(loss_sum) / self.steps_per_env
-        metrics["mean_reward"] = float(reward_sum) / (env.num_envs * self.steps_per_env)
+        metrics["mean_reward"] = float(rollout.steps.reward.sum()) / (env.num_envs * self.steps_per_env)
         return metrics
