@@ -57,8 +57,9 @@ def make_collector(env, model, obs_norm, factor_norm, num_steps: int, activation
     return cls(env, model, obs_norm, factor_norm, num_steps, activation)
 
 
-class _Base:
-    """What both collectors share: the env, the teacher, and the raw observation the next action starts from."""
+class BaseCollector:
+    """What every collector shares: the env, the teacher, and the raw observation the next action starts from
+    (the student's collectors, :mod:`rma.collect.student_collector`, build on it too)."""
 
     def __init__(self, env, model, obs_norm, factor_norm, num_steps: int, activation: str):
         self.env, self.model, self.obs_norm, self.factor_norm = env, model, obs_norm, factor_norm
@@ -67,7 +68,7 @@ class _Base:
         self.factors: torch.Tensor | None = None
 
     @torch.no_grad()
-    def collect(self) -> Rollout:
+    def collect(self):
         """The next rollout (the env is reset on the first call); records the env's episode metrics."""
         if self.obs is None:
             self.obs, self.factors = self.env.reset()
@@ -85,11 +86,11 @@ class _Base:
         return Rollout(obs_n, fac_n, acted["actions"], acted["log_prob"], acted["value"], acted["mu"], sigma, steps,
                        last_obs, last_factors)
 
-    def _collect(self) -> Rollout:  # pragma: no cover - abstract
+    def _collect(self):  # pragma: no cover - abstract
         raise NotImplementedError
 
 
-class StepwiseCollector(_Base):
+class StepwiseCollector(BaseCollector):
     """One :meth:`RMAEnv.step` per policy step, the teacher sampling in torch (every backend)."""
 
     def __init__(self, *args):
@@ -118,7 +119,7 @@ class StepwiseCollector(_Base):
         return self._rollout(torch.stack(obs_n), torch.stack(fac_n), steps, acted, torch.stack(sigma))
 
 
-class FusedCollector(_Base):
+class FusedCollector(BaseCollector):
     """The whole rollout as one JAX program with the teacher inside (MJX on an accelerator)."""
 
     def _collect(self) -> Rollout:

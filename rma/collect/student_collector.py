@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import torch
 
 from rewardspec.task import StepOut
+from rma.collect.collector import BaseCollector
 from rma.collect.columns import Columns
 from rma.collect.jax_nets import jax_adaptation_params, jax_policy_params
 
@@ -41,27 +42,15 @@ def make_student_collector(env, model, obs_norm, factor_norm, adaptation, num_st
     return cls(env, model, obs_norm, factor_norm, adaptation, num_steps, activation)
 
 
-class _Base:
-    """What both collectors share: the env, the networks, and the raw observation the next action starts from."""
+class _StudentBase(BaseCollector):
+    """A collector whose actions come from phi's ``z_hat`` through the frozen teacher's pi."""
 
     def __init__(self, env, model, obs_norm, factor_norm, adaptation, num_steps: int, activation: str):
-        self.env, self.model, self.obs_norm, self.factor_norm = env, model, obs_norm, factor_norm
-        self.adaptation, self.num_steps, self.activation = adaptation, int(num_steps), activation
-        self.obs: torch.Tensor | None = None  # raw, after the last rollout's resets
-        self.factors: torch.Tensor | None = None
-
-    @torch.no_grad()
-    def collect(self) -> StudentRollout:
-        """The next rollout (the env is reset on the first call); records the env's episode metrics."""
-        if self.obs is None:
-            self.obs, self.factors = self.env.reset()
-        return self._collect()
-
-    def _collect(self) -> StudentRollout:  # pragma: no cover - abstract
-        raise NotImplementedError
+        super().__init__(env, model, obs_norm, factor_norm, num_steps, activation)
+        self.adaptation = adaptation
 
 
-class StepwiseStudentCollector(_Base):
+class StepwiseStudentCollector(_StudentBase):
     """One :meth:`RMAEnv.step` per policy step, phi and pi in torch (every backend)."""
 
     def _collect(self) -> StudentRollout:
@@ -83,7 +72,7 @@ class StepwiseStudentCollector(_Base):
         return StudentRollout(torch.stack(histories), torch.stack(factors), steps)
 
 
-class FusedStudentCollector(_Base):
+class FusedStudentCollector(_StudentBase):
     """The whole rollout as one JAX program with phi and pi inside (MJX on an accelerator)."""
 
     def _collect(self) -> StudentRollout:
