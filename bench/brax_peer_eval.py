@@ -108,7 +108,7 @@ def rma_policy(ckpt_path: str):
     import jax.numpy as jnp
     import numpy as np
 
-    from rma.collect.fused import jax_policy_params, policy_forward
+    from rma.collect.jax_nets import jax_policy_params, policy_forward
     from rma.config import from_dict
     from rma.learn import checkpoint
 
