@@ -11,9 +11,9 @@ Prints (and with ``--json`` writes) env steps/s of
 * ``collect``: the teacher's PPO rollouts without the update (on MJX on an accelerator, one JAX
   program per rollout with the policy inside);
 * ``train``: whole teacher iterations (collection and PPO update) as ``rma train`` runs them;
-* ``student`` (with ``--student``): whole student iterations (student-driven steps with the history, one
-  regression step each) as ``rma train --phase student`` runs them, from the untrained teacher above on an env of
-  the same size (the speed does not depend on the weights), and its ratio to ``train``,
+* ``student`` (with ``--student``): whole student iterations (the student-driven rollout with the history, then
+  one regression step per collected step) as ``rma train --phase student`` runs them, from the untrained teacher
+  above on an env of the same size (the speed does not depend on the weights), and its ratio to ``train``,
 
 and their ratios to ``backend``.  Each phase is warmed up first (JIT compiles excluded, and
 reported as ``first_iteration_s``) and timed to a device synchronisation.
