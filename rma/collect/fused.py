@@ -21,7 +21,7 @@ import torch
 from rewardspec.task import StepOut, episode_reset, episode_step
 from rewardspec.task.engines import MjxEngine
 from rma.collect.columns import Columns, TaskView
-from rma.collect.jax_nets import adaptation_forward, mlp_forward, policy_forward
+from rma.collect.jax_nets import adaptation_forward, mlp_forward, normalise, policy_forward
 
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
@@ -237,13 +237,11 @@ class FusedDriver:
     def _student_rollout_fn(self, carry, params, num_steps: int, strides, activation: str, clip: float):
         jax, jnp = self.jax, self.jnp
 
-        def normalise(x, stats):
-            return jnp.clip((x - stats["mean"]) / stats["scale"], -clip, clip)
-
         def one(c, _):
             ep, key, obs, factors, history = c
-            z_hat = adaptation_forward(jnp, params["adaptation"], normalise(history, params["obs"]), strides)
-            actions = mlp_forward(jnp, params["actor"], jnp.concatenate([normalise(obs, params["obs"]), z_hat], -1),
+            history_n, obs_n = normalise(jnp, history, params["obs"], clip), normalise(jnp, obs, params["obs"], clip)
+            z_hat = adaptation_forward(jnp, params["adaptation"], history_n, strides)
+            actions = mlp_forward(jnp, params["actor"], jnp.concatenate([obs_n, z_hat], -1),
                                   activation)  # the student drives pi with its own z_hat
             ep, key, out = self._advance(ep, key, actions)
             kept = jnp.where(out.done[:, None, None], 0.0, history)  # a new episode starts with an empty history

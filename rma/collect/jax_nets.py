@@ -53,10 +53,14 @@ def mlp_forward(jnp, layers, x, activation: str):
     return x
 
 
+def normalise(jnp, x, stats: dict, clip: float):
+    """:class:`rma.learn.normalizer.RunningNormalizer`'s forward in JAX: ``clip((x - mean) / scale)``."""
+    return jnp.clip((x - stats["mean"]) / stats["scale"], -clip, clip)
+
+
 def policy_forward(jnp, params: dict, obs, factors, act: str, clip: float):
     """The teacher on raw ``obs``/``factors``: normalise, ``z = mu(e)``, ``pi(x, z)`` mean and ``V(x, e)``."""
-    obs_n = jnp.clip((obs - params["obs"]["mean"]) / params["obs"]["scale"], -clip, clip)
-    fac_n = jnp.clip((factors - params["factors"]["mean"]) / params["factors"]["scale"], -clip, clip)
+    obs_n, fac_n = normalise(jnp, obs, params["obs"], clip), normalise(jnp, factors, params["factors"], clip)
     z = mlp_forward(jnp, params["encoder"], fac_n, act)
     mean = mlp_forward(jnp, params["actor"], jnp.concatenate([obs_n, z], axis=-1), act)
     value = mlp_forward(jnp, params["critic"], jnp.concatenate([obs_n, fac_n], axis=-1), act)[:, 0]

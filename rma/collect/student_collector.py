@@ -53,9 +53,12 @@ class _StudentBase(BaseCollector):
 class StepwiseStudentCollector(_StudentBase):
     """One :meth:`RMAEnv.step` per policy step, phi and pi in torch (every backend)."""
 
+    def __init__(self, *args):
+        super().__init__(*args)
+        self.columns = Columns(self.env.task, self.env.factor_dim)  # the fused driver's step rows
+
     def _collect(self) -> StudentRollout:
-        env, t_steps = self.env, self.num_steps
-        columns = Columns(env.task, env.factor_dim)  # the fused driver's step rows
+        env, t_steps, columns = self.env, self.num_steps, self.columns
         rows = torch.empty(t_steps, env.num_envs, columns.width, device=env.device)
         counts = torch.empty(t_steps, columns.num_terms + columns.obs_dim, device=env.device)
         histories, factors = [], []
