@@ -2,8 +2,9 @@
 
 ``foot_pos_b`` (4, 3): the foot sphere centres in the trunk frame, checked against MuJoCo's
 ``geom_xpos`` (MJX, MuJoCo CPU) and PyBullet's link states.  ``foot_force`` (4,): the normal force of
-the last physics step's contact solution, checked against ``mj_contactForce`` on that solution
-(MJX: ``mjx.get_data`` of its state; MuJoCo CPU: a raw ``mj_step`` loop) and against PyBullet's
+the last physics step's contact solution, checked against MuJoCo's decoding of that solution
+(MJX: ``mju_decodePyramid`` on ``mjx.get_data`` of its state; MuJoCo CPU: ``mj_contactForce`` after a
+raw ``mj_step`` loop) and against PyBullet's
 ``getContactPoints``.  Both read in specs, JAX == torch == numpy.
 """
 
@@ -48,12 +49,42 @@ def numpy_state(backend) -> dict:
 
 def mj_foot_forces(m, d) -> np.ndarray:
     """MuJoCo's own answer: ``mj_contactForce``'s normal component summed over each foot geom's contacts."""
+    return _per_foot(m, d, lambda c, f6: mujoco.mj_contactForce(m, d, c, f6))
+
+
+def mj_decoded_foot_forces(m, d) -> np.ndarray:
+    """``mju_decodePyramid`` of each contact's efc rows in ``d``, summed per foot: for ``mjx.get_data`` copies.
+
+    ``mj_contactForce`` on such a copy reads fields that ``get_data`` (mujoco-mjx 3.17 on MuJoCo 4.0.1)
+    leaves unset and returns garbage now and then (CI, 2026-12-25: NaN and 3e307 for a 26 N foot),
+    although the copy's ``efc_force`` equals MJX's bit for bit; so the copy's contact list is decoded
+    here by the same MuJoCo routine ``mj_contactForce`` calls for a pyramidal cone.
+    """
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL, "the A1 model's cone is pyramidal"
+
+    def decode(c, f6):
+        con = d.contact[c]
+        rows = 2 * (con.dim - 1)  # the contact's pyramid edges
+        # The binding passes ``len(mu)`` as the C routine's ``dim``, and wants ``2 * len(mu)`` pyramid
+        # entries and ``len(mu) + 1`` outputs: so ``mu`` is the first ``dim`` frictions and the pyramid
+        # is padded with zeros, of which the routine reads none (it reads ``2 * (dim - 1)``).
+        pyramid, force = np.zeros(2 * con.dim), np.zeros(con.dim + 1)
+        pyramid[:rows] = d.efc_force[con.efc_address : con.efc_address + rows]
+        mujoco.mju_decodePyramid(force, pyramid, con.friction[: con.dim].copy())
+        f6[:] = 0.0
+        f6[: con.dim] = force[: con.dim]
+
+    return _per_foot(m, d, decode)
+
+
+def _per_foot(m, d, contact_force) -> np.ndarray:
+    """``(4,)``: the normal component of ``contact_force(c, f6)`` summed over each foot geom's contacts."""
     feet = list(a1.geom_ids(m, a1.FOOT_GEOMS))
     force, f6 = np.zeros(4), np.zeros(6)
     for c in range(d.ncon):
         for k, g in enumerate(feet):
             if g in (d.contact[c].geom1, d.contact[c].geom2):
-                mujoco.mj_contactForce(m, d, c, f6)
+                contact_force(c, f6)
                 force[k] += f6[0]
     return force
 
@@ -153,7 +184,7 @@ def test_foot_pos_b_is_mujocos_foot_geom_in_the_trunk_frame(name, mjx_backend, c
 
 
 def test_mjx_foot_force_is_mj_contact_force_of_its_contact_solution(mjx_backend):
-    """MJX's efc forces decoded per foot == ``mj_contactForce`` on the same solution (``mjx.get_data``)."""
+    """MJX's efc forces decoded per foot == MuJoCo's pyramid decoding of the same solution (``mjx.get_data``)."""
     import jax
     from mujoco import mjx
 
@@ -165,7 +196,7 @@ def test_mjx_foot_force_is_mj_contact_force_of_its_contact_solution(mjx_backend)
     assert (got > 1.0).sum() >= 2 * N  # standing: most feet loaded
     for i in range(N):
         d = mjx.get_data(b.mj_model, jax.tree_util.tree_map(lambda x, i=i: x[i], b.env_state.data))
-        np.testing.assert_allclose(got[i], mj_foot_forces(b.mj_model, d), rtol=1e-5, atol=1e-4)
+        np.testing.assert_allclose(got[i], mj_decoded_foot_forces(b.mj_model, d), rtol=1e-5, atol=1e-4)
 
 
 def test_mujoco_cpu_foot_force_is_mj_contact_force_of_a_raw_step_loop(cpu_backend):
