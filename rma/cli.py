@@ -49,7 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--teacher", help="teacher checkpoint or run directory (student phase)")
     t.add_argument("--init-from", metavar="CKPT",
                    help="warm start: a teacher checkpoint or run dir whose policy, critic and normalisers "
-                        "(not optimiser or counters) start this run; its observation layout must match")
+                        "(not optimiser or counters) start this run, or for --phase student a student's whose "
+                        "adaptation module starts phi; its observation layout must match")
     t.add_argument("--num-envs", type=int, help="envs per rank (default: 4096 for mjx on cuda, 16-32 on CPU)")
     t.add_argument("--iterations", type=int,
                    help="stop after this many iterations in total (a resumed run continues to its own); default: "

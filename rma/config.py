@@ -79,7 +79,7 @@ class TrainConfig:
     spec: str = ""
     phase: str = "teacher"
     teacher: str = ""  # teacher checkpoint (student phase)
-    init_from: str = ""  # teacher checkpoint whose policy, critic and normalisers start this run (warm start)
+    init_from: str = ""  # warm start: a teacher's policy, critic and normalisers, or a student's phi
     num_envs: int = 0  # 0: default for the backend/device
     iterations: int = 0  # total iterations; 0 = no iteration limit (see DEFAULT_ITERATIONS)
     seed: int = 1

@@ -159,7 +159,33 @@ def test_init_from_refuses_another_layout_and_a_student(spec_path, teacher, tmp_
     assert len(err.splitlines()) == 1 and "--init-from" in err and "commands" in err
     argv = ["train", "--backend", "torch_mujoco", "--spec", spec_path, "--phase", "student", "--teacher", teacher,
             "--init-from", teacher, "--run-dir", str(tmp_path / "r2")]
-    assert main(argv) == 2 and "warm-starts a teacher" in capsys.readouterr().err
+    err = capsys.readouterr().err.strip() if main(argv) == 2 else "exit 0"
+    assert len(err.splitlines()) == 1 and "holds a teacher checkpoint" in err and "student" in err, err
+
+
+def test_a_student_warm_starts_phi_from_a_students_and_refuses_another_shape(spec_path, teacher, tmp_path, capsys):
+    source_run = tmp_path / "source"
+    train(flags(spec_path, source_run, num_envs=4, iterations=2, phase="student", teacher=teacher),
+          ["model.adaptation_channels=8"], quiet=True)
+    source = checkpoint.load(os.path.join(source_run, "checkpoints", "latest.pt"))
+    run = tmp_path / "warm_student"
+    # lr 0: phi stays the source's; its channels (8) are taken from the source, not the default (32)
+    train(flags(spec_path, run, num_envs=4, iterations=1, phase="student", teacher=teacher,
+                init_from=str(source_run)), ["student.learning_rate=0.0"], quiet=True)
+    warm = checkpoint.load(os.path.join(run, "checkpoints", "latest.pt"))
+    assert warm["iteration"] == 1 and warm["adaptation"].keys() == source["adaptation"].keys()
+    for name, value in source["adaptation"].items():
+        assert torch.equal(warm["adaptation"][name], value), name
+    steps = {float(s["step"]) for s in warm["optimizer"]["optimizer"]["state"].values()}
+    assert steps == {24.0}  # one fresh iteration of Adam steps (one per collected step), not the source's 48 + 24
+    with open(os.path.join(run, "config.json")) as fh:
+        cfg = json.load(fh)
+    assert cfg["init_from"] == str(source_run) and cfg["model"]["adaptation_channels"] == 8
+    argv = ["train", "--backend", "torch_mujoco", "--spec", spec_path, "--phase", "student", "--teacher", teacher,
+            "--num-envs", "4", "--iterations", "1", "--init-from", str(source_run), "--set",
+            "model.adaptation_channels=16", "--run-dir", str(tmp_path / "misfit")]
+    err = capsys.readouterr().err.strip() if main(argv) == 2 else "exit 0"
+    assert len(err.splitlines()) == 1 and "--init-from" in err and "adaptation module" in err, err
 
 
 def test_resume_keeps_the_curriculum_levels(tmp_path):

@@ -51,6 +51,20 @@ class StudentRunner(Loop):
         self.collector = make_student_collector(env, self.model, self.obs_norm, self.factor_norm, self.adaptation,
                                                 self.steps_per_env, cfg.model.activation)
 
+    def warm_start(self, ckpt: dict) -> None:
+        """Start phi from another student's (``--init-from``): its weights only; optimiser and counters fresh.
+
+        The teacher stays this run's ``--teacher``; phi's shape (history length, channels, latent size)
+        must be the source's, else a one-line :class:`RMAError`.
+        """
+        try:
+            self.adaptation.load_state_dict(ckpt["adaptation"])
+        except (RuntimeError, KeyError) as exc:
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            raise RMAError(f"--init-from {self.cfg.init_from}: its adaptation module does not fit this student "
+                           f"({first[:160]})") from None
+        broadcast_module(self.adaptation, self.dist)
+
     def restore(self, ckpt: dict) -> None:
         """Continue from a student checkpoint (``--resume``)."""
         self.adaptation.load_state_dict(ckpt["adaptation"])

@@ -73,8 +73,6 @@ def resolve_config(flags: dict, overrides: list[str], resume: str = "") -> Train
     apply_overrides(cfg, overrides)
     if cfg.phase not in ("teacher", "student"):
         raise RMAError(f"--phase {cfg.phase!r}: choose teacher or student")
-    if cfg.init_from and cfg.phase != "teacher":
-        raise RMAError("--init-from warm-starts a teacher; a student starts from --teacher")
     if cfg.phase == "student" and not cfg.teacher and not resume:
         raise RMAError("--phase student needs --teacher CKPT (a teacher checkpoint)")
     if (flags.get("iterations") is not None and flags["iterations"] < 1) or cfg.iterations < 0:
@@ -173,16 +171,22 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
                 raise RMAError(f"--resume {resume}: holds a {ckpt['kind']} checkpoint, config says {cfg.phase}")
         start = int(ckpt["iteration"]) if ckpt else 0
         teacher = None
+        warm = None
+        if cfg.init_from and not resume:  # a resumed run already holds its own weights
+            warm = checkpoint.load(cfg.init_from)
+            if warm["kind"] != cfg.phase:
+                raise RMAError(f"--init-from {cfg.init_from}: holds a {warm['kind']} checkpoint; a {cfg.phase} "
+                               f"warm-starts from a {cfg.phase}'s")
         if cfg.phase == "student":
             teacher = ckpt if ckpt else checkpoint.load(cfg.teacher)
             inherited = from_dict(teacher["config"])
             cfg.model, cfg.env = inherited.model, inherited.env  # the base policy's networks and observations
+            if warm is not None:  # the source student's phi shape (history length, channels), so its weights fit
+                source = from_dict(warm["config"])
+                cfg.env.history_len, cfg.model.adaptation_channels = (source.env.history_len,
+                                                                      source.model.adaptation_channels)
             apply_overrides(cfg, [o for o in overrides if o.split("=", 1)[0].strip().startswith(STUDENT_OWN)])
-        warm = None
-        if cfg.init_from and not resume:  # a resumed run already holds its own weights
-            warm = checkpoint.load(cfg.init_from)
-            if warm["kind"] != "teacher":
-                raise RMAError(f"--init-from {cfg.init_from}: holds a {warm['kind']} checkpoint, not a teacher")
+        elif warm is not None:
             cfg.model = from_dict(warm["config"]).model  # the source's networks, so its weights fit
         _check_spec_hash(cfg, spec, flags, ckpt, resume, None if ckpt else teacher, start)
         seed = cfg.seed + 10007 * dist.rank + start  # each rank (and each resumed segment) its own stream
