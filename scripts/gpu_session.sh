@@ -10,7 +10,8 @@
 #                                        is a file of the tree (e.g. policies/a1_biped_walk.pt) or, under runs/, a
 #                                        run dir (its latest.pt) or a checkpoint file in one
 #   student:<spec>:<minutes>:<num_envs>[:<src>]  student run in runs/<spec>-student from the teacher <src> (as
-#                                        above; default the run runs/<spec>-teacher)
+#                                        above; default the run runs/<spec>-teacher); EXTRA="--init-from <student
+#                                        ckpt>" starts its phi from that student's (a resumed run ignores it)
 #                                        A train or student run dir that exists with checkpoints/latest.pt is resumed;
 #                                        one committed without it (metrics only) is left alone and the step writes
 #                                        <dir>-2 (then -3, ...): evaluate it as eval:<spec>:warm-teacher-2 etc.
