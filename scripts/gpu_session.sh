@@ -7,7 +7,7 @@
 #   train:<spec>:<minutes>:<num_envs>    fresh or resumed teacher run in runs/<spec>-teacher (resume: put the
 #                                        tarball a previous call returned at runs/<spec>-teacher.tgz, carry "runs")
 #   train:<spec>:<minutes>:<num_envs>:<src>  the same, warm-started (--init-from) in runs/<spec>-warm-teacher; <src>
-#                                        is a file of the tree (e.g. policies/a1_biped_walk.pt) or, under runs/, a
+#                                        is a file of the tree (e.g. policies/plain_teacher.pt) or, under runs/, a
 #                                        run dir (its latest.pt) or a checkpoint file in one
 #   student:<spec>:<minutes>:<num_envs>[:<src>]  student run in runs/<spec>-student from the teacher <src> (as
 #                                        above; default the run runs/<spec>-teacher); EXTRA="--init-from <student
