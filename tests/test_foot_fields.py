@@ -64,10 +64,10 @@ def mj_decoded_foot_forces(m, d) -> np.ndarray:
 
     def decode(c, f6):
         con = d.contact[c]
-        rows = 2 * (con.dim - 1)  # the contact's pyramid edges
+        rows = 1 if con.dim == 1 else 2 * (con.dim - 1)  # the contact's efc rows: its pyramid edges
         # The binding passes ``len(mu)`` as the C routine's ``dim``, and wants ``2 * len(mu)`` pyramid
         # entries and ``len(mu) + 1`` outputs: so ``mu`` is the first ``dim`` frictions and the pyramid
-        # is padded with zeros, of which the routine reads none (it reads ``2 * (dim - 1)``).
+        # is padded with zeros, of which the routine reads none (it reads ``rows``).
         pyramid, force = np.zeros(2 * con.dim), np.zeros(con.dim + 1)
         pyramid[:rows] = d.efc_force[con.efc_address : con.efc_address + rows]
         mujoco.mju_decodePyramid(force, pyramid, con.friction[: con.dim].copy())
@@ -183,7 +183,7 @@ def test_foot_pos_b_is_mujocos_foot_geom_in_the_trunk_frame(name, mjx_backend, c
         np.testing.assert_allclose(got[i], mj_feet_in_trunk_frame(m, qpos[i]), atol=2e-6)
 
 
-def test_mjx_foot_force_is_mj_contact_force_of_its_contact_solution(mjx_backend):
+def test_mjx_foot_force_is_mujocos_decoding_of_its_contact_solution(mjx_backend):
     """MJX's efc forces decoded per foot == MuJoCo's pyramid decoding of the same solution (``mjx.get_data``)."""
     import jax
     from mujoco import mjx
