@@ -18,7 +18,7 @@ import torch
 from rma.collect.env import RMAEnv
 from rma.collect.student_collector import make_student_collector
 from rma.config import TrainConfig
-from rma.errors import RMAError
+from rma.errors import RMAError, first_line
 from rma.learn.checkpoint import build_policy
 from rma.learn.distributed import Dist, broadcast_module
 from rma.learn.logger import RunLogger
@@ -60,7 +60,7 @@ class StudentRunner(Loop):
         try:
             self.adaptation.load_state_dict(ckpt["adaptation"])
         except (RuntimeError, KeyError) as exc:
-            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+            first = first_line(exc)
             raise RMAError(f"--init-from {self.cfg.init_from}: its adaptation module does not fit this student "
                            f"({first[:160]})") from None
         broadcast_module(self.adaptation, self.dist)

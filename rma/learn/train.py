@@ -26,7 +26,7 @@ from rma.config import (
     to_dict,
     validate,
 )
-from rma.errors import RMAError
+from rma.errors import RMAError, first_line
 from rma.learn import checkpoint
 from rma.learn.best import check_metric
 from rma.learn.distributed import init, rank_device, shutdown
@@ -212,7 +212,7 @@ def train(flags: dict, overrides: list[str], resume: str = "", quiet: bool = Fal
             try:
                 runner.restore(ckpt)
             except (RuntimeError, KeyError, TypeError, ValueError) as exc:
-                first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+                first = first_line(exc)
                 raise RMAError(f"--resume {resume}: latest.pt does not fit this config ({first[:160]})") from None
             if dist.world_size > 1:  # ranks must not share one restored stream
                 torch.manual_seed(seed)
