@@ -11,7 +11,9 @@
 #                                        run dir (its latest.pt) or a checkpoint file in one
 #   student:<spec>:<minutes>:<num_envs>[:<src>]  student run in runs/<spec>-student from the teacher <src> (as
 #                                        above; default the run runs/<spec>-teacher); EXTRA="--init-from <student
-#                                        ckpt>" starts its phi from that student's (a resumed run ignores it)
+#                                        ckpt>" starts its phi from that student's (a resumed run ignores it);
+#                                        $STUDENT_EXTRA reaches student steps only (e.g. that --init-from, in a
+#                                        call whose teacher step has its own)
 #                                        A train or student run dir that exists with checkpoints/latest.pt is resumed;
 #                                        one committed without it (metrics only) is left alone and the step writes
 #                                        <dir>-2 (then -3, ...): evaluate it as eval:<spec>:warm-teacher-2 etc.
@@ -37,7 +39,8 @@
 #                                        walk --train-steps 20000000").  solver_table.md/.json into $OUT, the rest
 #                                        (logs, eval JSONs, metrics, derived specs) as $OUT/solvers.tgz
 # Steps joined by '+' run at the same time on the one GPU (e.g. an ablation: "train:a:8:2048+train:b:8:2048");
-# their output is prefixed with the step.  $EXTRA is appended to every train/student command line.
+# their output is prefixed with the step.  $EXTRA is appended to every train/student command line, $STUDENT_EXTRA to
+# the student ones after it.
 # Example: STEPS="bench:plain:8192 train:a1_flat_walk:5:8192 eval:a1_flat_walk:teacher" bash scripts/gpu_session.sh
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -81,7 +84,8 @@ run_step() {
         ${c:+--init-from "$(source_ckpt "$c")"});
       else args=(--backend mjx --spec "specs/${spec}.yaml" --phase student --num-envs "${b:-4096}" \
         --teacher "$(source_ckpt "${c:-${spec}-teacher}")" --run-dir "$rd"); fi
-      # shellcheck disable=SC2086  # $EXTRA: extra trainer flags, e.g. EXTRA="--set ppo.learning_rate=3e-4"
+      # shellcheck disable=SC2206,SC2086  # $STUDENT_EXTRA / $EXTRA: extra trainer flags, split on spaces
+      if [ "$kind" = student ]; then args+=(${STUDENT_EXTRA:-}); fi
       timeout "$(python3 -c "print(int(${mins} * 60 + 90))")" $RMA train "${args[@]}" ${EXTRA:-} --iterations 100000 \
         --max-minutes "$mins" --quiet 2>&1 | grep -v warp | tail -40
       cp "$rd/metrics.csv" "$OUT/$(basename "$rd")-metrics.csv" 2>/dev/null
