@@ -7,7 +7,8 @@
 # termination), so a plain_v5 checkpoint warm-starts it.
 # Trainer settings used with it: --set ppo.gamma=0.97 --set ppo.learning_rate=1e-4 --set ppo.schedule=fixed.
 # Measured (a 40-minute CPU finishing pass beside a plain_v5 control, docs/RESULTS.md): 2.82 against 2.78 m/s
-# at a 3.0 command, for 7-12 against 2-5 falls of 128 on MuJoCo CPU.  Not the ladder's path; kept as the
+# at a 3.0 command, for 7-12 against 2-5 falls of 128 on MuJoCo CPU (64 against 41 of 1024 on MJX).  Not the
+# ladder's path; kept as the
 # measured alternative.
 name: plain_v6
 extends: plain_v5.yaml
